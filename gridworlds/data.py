@@ -1,0 +1,144 @@
+"""Datasets of trajectories, collected from ``P`` for all trajectories at once."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from .exact import _goal_policy_table, check_policy
+
+
+@dataclass(frozen=True)
+class Dataset:
+    """Trajectories ``s_0, a_0, s_1, a_1, ..., s_T`` of equal length ``T``.
+
+    Attributes:
+        states: ``(n, T + 1)`` int64, ``states[i, t]`` is ``s_t`` of trajectory ``i``.
+        actions: ``(n, T)`` int64, ``actions[i, t]`` is ``a_t``, taken in ``s_t``; it led to ``states[i, t + 1]``.
+        goals: ``(n,)`` int64, the goal commanded to a goal-conditioned data policy, or ``None``.
+        n_states, n_actions: sizes of the environment the data came from.
+    """
+
+    states: np.ndarray
+    actions: np.ndarray
+    n_states: int
+    n_actions: int
+    goals: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.states.ndim != 2 or self.actions.ndim != 2 or self.states.shape[1] != self.actions.shape[1] + 1:
+            raise ValueError(
+                f"states must be (n, T + 1) and actions (n, T); got {self.states.shape} and {self.actions.shape}"
+            )
+        if self.states.shape[0] != self.actions.shape[0]:
+            raise ValueError(f"states and actions disagree on n: {self.states.shape[0]} vs {self.actions.shape[0]}")
+
+    @property
+    def n_trajectories(self) -> int:
+        return int(self.states.shape[0])
+
+    @property
+    def length(self) -> int:
+        """Number of transitions per trajectory, ``T``."""
+        return int(self.actions.shape[1])
+
+    def __len__(self) -> int:
+        """Number of transitions in the dataset, ``n * T``."""
+        return self.n_trajectories * self.length
+
+
+def uniform_policy(n_states: int, n_actions: int) -> np.ndarray:
+    """The uniform random policy, ``(S, A)``."""
+    return np.full((n_states, n_actions), 1.0 / n_actions)
+
+
+def _sample_rows(cdf: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """One sample per row of a batch of cumulative distributions ``(n, K)``, by inverting the CDF."""
+    u = rng.random((cdf.shape[0], 1))
+    # Rounding can leave the last cumulative value a hair below 1; clip so u never falls past it.
+    return np.minimum((u > cdf).sum(axis=1), cdf.shape[1] - 1)
+
+
+def collect_trajectories(
+    env: gym.Env,
+    pi: np.ndarray,
+    n_trajectories: int,
+    length: int,
+    seed: int,
+    *,
+    goals: np.ndarray | None = None,
+    start_states: np.ndarray | None = None,
+) -> Dataset:
+    """Roll out ``pi`` in ``env`` for ``n_trajectories`` trajectories of ``length`` transitions.
+
+    Sampling uses ``env.unwrapped.P`` directly and advances all trajectories together (a loop over time only), so a
+    million transitions take well under a second. The environment's own ``goal`` and termination are ignored: data
+    collection never stops early.
+
+    Args:
+        env: a gridworld (wrapped or not).
+        pi: ``(S, A)`` policy, or ``(S, G, A)`` goal-conditioned policy; then trajectory ``i`` follows
+            ``pi[:, goals[i]]``. An ``(S, G)`` integer action table is accepted as a deterministic goal policy.
+        n_trajectories, length: ``n`` and ``T``.
+        seed: seeds a ``numpy.random.Generator``; the same seed gives the same dataset.
+        goals: ``(n,)`` commanded goals; uniform over states when ``pi`` is goal-conditioned and this is ``None``.
+        start_states: ``(n,)`` start states; uniform over the free cells when ``None``.
+    """
+    base = env.unwrapped
+    P = np.asarray(base.P)
+    S, A = int(base.n_states), int(base.n_actions)
+    for name, value in (("n_trajectories", n_trajectories), ("length", length)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+            raise ValueError(f"{name} must be a positive integer, got {value!r}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+        raise ValueError(f"seed must be an integer, got {seed!r}")
+    rng = np.random.default_rng(int(seed))
+    n, T = int(n_trajectories), int(length)
+
+    pi_arr = np.asarray(pi) if type(pi).__module__.split(".")[0] != "torch" else pi
+    is_action_table = np.ndim(pi_arr) == 2 and np.issubdtype(np.asarray(pi_arr).dtype, np.integer)
+    goal_conditioned = np.ndim(pi_arr) == 3 or is_action_table
+    if goal_conditioned:
+        table = _goal_policy_table(pi_arr, S, A)  # (S, G, A)
+        if goals is None:
+            goals = rng.integers(S, size=n)
+        goals = _check_indices(goals, n, S, "goals")
+    else:
+        table = check_policy(pi_arr, S, A)[:, None, :]  # one "goal" column shared by all trajectories
+        if goals is not None:
+            goals = _check_indices(goals, n, S, "goals")
+    column = goals if goal_conditioned else np.zeros(n, dtype=np.int64)
+
+    states = np.empty((n, T + 1), dtype=np.int64)
+    actions = np.empty((n, T), dtype=np.int64)
+    if start_states is None:
+        states[:, 0] = rng.integers(S, size=n)
+    else:
+        states[:, 0] = _check_indices(start_states, n, S, "start_states")
+    policy_cdf = np.cumsum(table, axis=-1)  # (S, G', A)
+    transition_cdf = np.cumsum(P, axis=-1)  # (S, A, S)
+    for t in range(T):
+        s = states[:, t]
+        a = _sample_rows(policy_cdf[s, column], rng)
+        actions[:, t] = a
+        states[:, t + 1] = _sample_rows(transition_cdf[s, a], rng)
+    return Dataset(states=states, actions=actions, n_states=S, n_actions=A, goals=goals)
+
+
+def _check_indices(values: Any, n: int, upper: int, name: str) -> np.ndarray:
+    arr = np.asarray(values)
+    if arr.shape != (n,) or not np.issubdtype(arr.dtype, np.integer):
+        raise ValueError(f"{name} must be an integer array of shape ({n},), got shape {arr.shape}, dtype {arr.dtype}")
+    if arr.min() < 0 or arr.max() >= upper:
+        raise ValueError(f"{name} must lie in [0, {upper}), got values in [{arr.min()}, {arr.max()}]")
+    return arr.astype(np.int64)
+
+
+def empirical_sa_distribution(dataset: Dataset) -> np.ndarray:
+    """Frequencies of ``(s_t, a_t)`` over all transitions ``t < T`` of the dataset, ``p_sa`` of shape ``(S, A)``."""
+    S, A = dataset.n_states, dataset.n_actions
+    flat = dataset.states[:, :-1].ravel() * A + dataset.actions.ravel()
+    return np.bincount(flat, minlength=S * A).reshape(S, A) / flat.size

@@ -1,0 +1,249 @@
+r"""Exact tabular quantities: the ground truth every learned thing in this package is checked against.
+
+Conventions (SPEC.md): ``P[s, a, x]`` is ``(S, A, S)``; a policy ``pi[s, a]`` is ``(S, A)``; a goal-conditioned policy
+table is ``(S, G, A)`` with goals being states (``G = S``); ``gamma`` is in ``[0, 1)``.
+
+Occupancy with the *next* state (lecture Eq. 5, corrected)::
+
+    M[s, a, x] = (1 - gamma) * sum_{t >= 0} gamma^t Pr(s_{t+1} = x | s_0 = s, a_0 = a, pi)
+
+Conditioning on the first step, ``s_1 ~ P[s, a]`` and afterwards the chain ``P_pi`` runs, so
+
+    M = (1 - gamma) * P @ sum_k (gamma P_pi)^k = (1 - gamma) * P @ (I - gamma P_pi)^{-1}.
+
+``I - gamma P_pi`` is well conditioned: ``P_pi`` is row-stochastic, so in the infinity norm
+``||I - gamma P_pi|| <= 1 + gamma`` and ``||(I - gamma P_pi)^{-1}|| <= 1 / (1 - gamma)``; its condition number is at
+most ``(1 + gamma) / (1 - gamma)`` (19 at ``gamma = 0.9``, 199 at 0.99). A direct LU solve loses at most about
+``log10`` of that many digits, so no iterative refinement is needed for any ``gamma`` a course uses.
+
+This module holds no density ratio and no Bayes-optimal classifier: those are question 2's to build.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import scipy.linalg
+import scipy.sparse
+
+#: Tolerance on "sums to one" for transition rows, policies and distributions.
+SUM_TOLERANCE = 1e-8
+#: Policy iteration stops when no action improves any Q value by more than this.
+IMPROVEMENT_TOLERANCE = 1e-12
+#: Actions whose Q value is within this of the best count as tied; the lowest index wins.
+TIE_TOLERANCE = 1e-10
+# Goals solved together in a batched dense solve; bounds memory at GOAL_CHUNK * S * S floats.
+_GOAL_CHUNK_FLOATS = 2**24
+
+
+# -- validation -----------------------------------------------------------------------------------------------------
+def _as_float_array(x: Any, name: str) -> np.ndarray:
+    if type(x).__module__.split(".")[0] == "torch":
+        raise TypeError(f"{name} must be a numpy array, got a torch tensor; convert it with .detach().cpu().numpy()")
+    try:
+        arr = np.asarray(x, dtype=np.float64)
+    except (TypeError, ValueError) as err:
+        raise TypeError(f"{name} must be a numeric numpy array, got {type(x).__name__} ({err})") from None
+    if not np.all(np.isfinite(arr)):
+        bad = tuple(int(i) for i in np.argwhere(~np.isfinite(arr))[0])
+        raise ValueError(f"{name} must be finite, got {arr[bad]} at index {bad}")
+    return arr
+
+
+def _rows_sum_to_one(arr: np.ndarray, name: str, what: str) -> None:
+    if np.any(arr < 0):
+        bad = tuple(int(i) for i in np.argwhere(arr < 0)[0])
+        raise ValueError(f"{name} must be non-negative, got {arr[bad]:.3g} at index {bad}")
+    sums = arr.sum(axis=-1)
+    wrong = np.abs(sums - 1.0) > SUM_TOLERANCE
+    if np.any(wrong):
+        idx = tuple(int(i) for i in np.argwhere(wrong)[0])
+        where = ", ".join(map(str, idx))
+        raise ValueError(f"each {what} of {name} must sum to 1, but {name}[{where}] sums to {sums[idx]:.6g}")
+
+
+def check_gamma(gamma: Any) -> float:
+    """Return ``gamma`` as a float after checking it is a real number in ``[0, 1)``."""
+    if isinstance(gamma, bool) or not isinstance(gamma, (int, float, np.integer, np.floating)):
+        raise ValueError(f"gamma must be a real number in [0, 1), got {gamma!r} ({type(gamma).__name__})")
+    gamma = float(gamma)
+    if not (0.0 <= gamma < 1.0):
+        raise ValueError(f"gamma must be in [0, 1) (the occupancy diverges at 1), got {gamma}")
+    return gamma
+
+
+def check_transitions(P: Any) -> np.ndarray:
+    """Validate a transition tensor: shape ``(S, A, S)``, finite, non-negative, each ``P[s, a]`` summing to 1."""
+    P = _as_float_array(P, "P")
+    if P.ndim != 3 or P.shape[0] != P.shape[2] or P.shape[0] == 0 or P.shape[1] == 0:
+        raise ValueError(f"P must have shape (S, A, S), got shape {P.shape}")
+    _rows_sum_to_one(P, "P", "row P[s, a]")
+    return P
+
+
+def check_policy(pi: Any, n_states: int, n_actions: int, name: str = "pi") -> np.ndarray:
+    """Validate a policy table ``(S, A)`` (or ``(S, G, A)``): finite, non-negative, rows summing to 1."""
+    pi = _as_float_array(pi, name)
+    if pi.ndim not in (2, 3) or pi.shape[0] != n_states or pi.shape[-1] != n_actions:
+        raise ValueError(
+            f"{name} must have shape (S, A) = ({n_states}, {n_actions}) or (S, G, A), got shape {pi.shape}"
+        )
+    _rows_sum_to_one(pi, name, "row (the action distribution of one state)")
+    return pi
+
+
+def check_distribution(p: Any, shape: tuple[int, ...], name: str = "p") -> np.ndarray:
+    """Validate a probability table of the given shape that sums to 1 over all its entries."""
+    p = _as_float_array(p, name)
+    if p.shape != tuple(shape):
+        raise ValueError(f"{name} must have shape {tuple(shape)}, got shape {p.shape}")
+    if np.any(p < 0):
+        bad = tuple(int(i) for i in np.argwhere(p < 0)[0])
+        raise ValueError(f"{name} must be non-negative, got {p[bad]:.3g} at index {bad}")
+    if abs(p.sum() - 1.0) > SUM_TOLERANCE:
+        raise ValueError(f"{name} must sum to 1 over all entries, got {p.sum():.6g}")
+    return p
+
+
+# -- occupancy --------------------------------------------------------------------------------------------------------
+def _sparse_rows(P: np.ndarray) -> scipy.sparse.csr_matrix:
+    """``P`` as a sparse ``(S * A, S)`` matrix: a gridworld row has at most a handful of non-zeros."""
+    S, A, _ = P.shape
+    return scipy.sparse.csr_matrix(P.reshape(S * A, S))
+
+
+def policy_transition(P: np.ndarray, pi: np.ndarray) -> np.ndarray:
+    """State-to-state transitions under ``pi``: ``P_pi[s, x] = sum_a pi[s, a] P[s, a, x]``, shape ``(S, S)``."""
+    P = check_transitions(P)
+    pi = check_policy(pi, P.shape[0], P.shape[1])
+    if pi.ndim != 2:
+        raise ValueError(f"pi must have shape (S, A) = {P.shape[:2]}, got shape {pi.shape}")
+    return np.einsum("sa,sax->sx", pi, P)
+
+
+def discounted_occupancy(P: np.ndarray, pi: np.ndarray, gamma: float) -> np.ndarray:
+    """Discounted occupancy of the next state, ``M = (1 - gamma) P (I - gamma P_pi)^{-1}``, shape ``(S, A, S)``.
+
+    ``M[s, a, x]`` is the probability that ``s_{t + Delta} = x`` when ``s_t = s``, ``a_t = a``, ``Delta >= 1`` is
+    geometric (``Pr(Delta = k) = (1 - gamma) gamma^(k - 1)``) and ``pi`` acts after the first step. Each ``M[s, a]``
+    sums to 1.
+
+    Cost: one dense LU of the ``(S, S)`` matrix ``I - gamma P_pi`` solved for ``S`` right-hand sides (its inverse),
+    then a sparse-times-dense product with ``P`` (a few non-zeros per row). Solving
+    ``(I - gamma P_pi)^T X = P^T`` directly would need ``S * A`` right-hand sides.
+    """
+    gamma = check_gamma(gamma)
+    P_pi = policy_transition(P, pi)
+    S, A, _ = np.shape(P)
+    system = np.eye(S) - gamma * P_pi
+    inverse = scipy.linalg.lu_solve(scipy.linalg.lu_factor(system, check_finite=False), np.eye(S), check_finite=False)
+    M = (1.0 - gamma) * (_sparse_rows(np.asarray(P, dtype=np.float64)) @ inverse)
+    return np.asarray(M).reshape(S, A, S)
+
+
+def marginal(M: np.ndarray, p_sa: np.ndarray) -> np.ndarray:
+    """Marginal of future states, ``m[x] = sum_{s, a} p_sa[s, a] M[s, a, x]``, shape ``(S,)``."""
+    M = check_transitions(M)  # same structure: (S, A, S) with rows summing to 1
+    p_sa = check_distribution(p_sa, M.shape[:2], "p_sa")
+    return np.einsum("sa,sax->x", p_sa, M)
+
+
+# -- goal-conditioned evaluation and control --------------------------------------------------------------------------
+def _goal_policy_table(policy: Any, S: int, A: int) -> np.ndarray:
+    """An ``(S, G, A)`` probability table from either such a table or an ``(S, G)`` table of actions."""
+    if type(policy).__module__.split(".")[0] == "torch":
+        raise TypeError("policy must be a numpy array, got a torch tensor; convert it with .detach().cpu().numpy()")
+    arr = np.asarray(policy)
+    if arr.ndim == 2 and np.issubdtype(arr.dtype, np.integer):
+        if arr.shape != (S, S):
+            raise ValueError(f"an action table must have shape (S, G) = ({S}, {S}), got shape {arr.shape}")
+        if arr.min() < 0 or arr.max() >= A:
+            raise ValueError(f"actions must be integers in [0, {A}), got values in [{arr.min()}, {arr.max()}]")
+        return np.eye(A)[arr]
+    if arr.ndim != 3:
+        raise ValueError(
+            f"policy must be an (S, G, A) = ({S}, {S}, {A}) probability table or an (S, G) integer action table, "
+            f"got shape {arr.shape} with dtype {arr.dtype}"
+        )
+    table = check_policy(arr, S, A, name="policy")
+    if table.shape[1] != S:
+        raise ValueError(f"policy must have shape (S, G, A) = ({S}, {S}, {A}), got shape {table.shape}")
+    return table
+
+
+def goal_values(P: np.ndarray, policy: np.ndarray, gamma: float) -> np.ndarray:
+    """Goal-conditioned policy evaluation: ``V[s, g] = (1 - gamma) sum_t gamma^t Pr(s_{t+1} = g | s_0 = s, pi_g)``.
+
+    ``policy`` is an ``(S, G, A)`` table of action probabilities (``pi_g = policy[:, g]``), or an ``(S, G)`` table of
+    integer actions. For each goal, ``V[:, g] = (1 - gamma) (I - gamma P_{pi_g})^{-1} P_{pi_g}[:, g]``.
+    Returns ``(S, G)``.
+    """
+    P = check_transitions(P)
+    gamma = check_gamma(gamma)
+    S, A, _ = P.shape
+    table = _goal_policy_table(policy, S, A)
+    V = np.empty((S, S))
+    chunk = max(1, _GOAL_CHUNK_FLOATS // (S * S))
+    eye = np.eye(S)
+    for start in range(0, S, chunk):
+        goals = np.arange(start, min(S, start + chunk))
+        P_pi = np.einsum("sga,sax->gsx", table[:, goals], P)  # (g, S, S)
+        rhs = (1.0 - gamma) * P_pi[np.arange(len(goals)), :, goals]  # (g, S): P_pi_g[:, g]
+        V[:, goals] = np.linalg.solve(eye - gamma * P_pi, rhs[..., None])[..., 0].T
+    return V
+
+
+def _q_from_values(P: np.ndarray, P_rows: scipy.sparse.csr_matrix, V: np.ndarray, gamma: float) -> np.ndarray:
+    """``Q[s, a, g] = (1 - gamma) P[s, a, g] + gamma sum_x P[s, a, x] V[x, g]``, shape ``(S, A, G)``."""
+    S, A, _ = P.shape
+    return (1.0 - gamma) * P + gamma * np.asarray(P_rows @ V).reshape(S, A, S)
+
+
+def _lowest_best_action(Q: np.ndarray) -> np.ndarray:
+    """``(S, G)`` argmax over axis 1 of ``(S, A, G)`` with near-ties (``TIE_TOLERANCE``) broken towards action 0."""
+    best = Q.max(axis=1, keepdims=True)
+    return np.argmax(Q >= best - TIE_TOLERANCE, axis=1)
+
+
+def optimal_goal_q(P: np.ndarray, gamma: float, max_iterations: int = 1000) -> np.ndarray:
+    """Optimal goal-reaching action values ``Q*[s, a, g]``, shape ``(S, A, G)``, by policy iteration.
+
+    Each goal ``g`` is the MDP with reward ``r_g(s, a) = (1 - gamma) P[s, a, g]`` (lecture Eq. 4), so
+    ``Q*[s, a, g] = max over pi of (1 - gamma) sum_t gamma^t Pr(s_{t+1} = g | s_0 = s, a_0 = a)``. All goals are solved
+    at once. Tolerance: iteration stops when no action improves any ``Q[s, a, g]`` by more than
+    ``IMPROVEMENT_TOLERANCE`` (1e-12); policy evaluation is an exact linear solve, so the result is optimal to about
+    1e-12 / (1 - gamma).
+    """
+    P = check_transitions(P)
+    gamma = check_gamma(gamma)
+    S = P.shape[0]
+    P_rows = _sparse_rows(P)
+    # Warm start with a few sweeps of value iteration: it fixes most actions cheaply.
+    V = np.zeros((S, S))
+    for _ in range(min(50, max_iterations)):
+        V = _q_from_values(P, P_rows, V, gamma).max(axis=1)
+    actions = _lowest_best_action(_q_from_values(P, P_rows, V, gamma))
+    for _ in range(max_iterations):
+        V = goal_values(P, actions, gamma)
+        Q = _q_from_values(P, P_rows, V, gamma)
+        current = np.take_along_axis(Q, actions[:, None, :], axis=1)[:, 0, :]
+        improvable = Q.max(axis=1) > current + IMPROVEMENT_TOLERANCE
+        if not improvable.any():
+            return Q
+        actions = np.where(improvable, _lowest_best_action(Q), actions)
+    raise RuntimeError(f"policy iteration did not converge in {max_iterations} iterations")
+
+
+def optimal_goal_values(P: np.ndarray, gamma: float) -> np.ndarray:
+    """The best ``V[s, g]`` over all policies, shape ``(S, G)`` (see ``optimal_goal_q`` for the tolerance)."""
+    return optimal_goal_q(P, gamma).max(axis=1)
+
+
+def optimal_goal_policy(P: np.ndarray, gamma: float) -> np.ndarray:
+    """An optimal goal-reaching policy as an ``(S, G)`` table of actions.
+
+    Among actions within ``TIE_TOLERANCE`` of the best ``Q*[s, a, g]`` the lowest index is taken, so the table is
+    deterministic despite rounding. Other optimal tables exist wherever several moves tie.
+    """
+    return _lowest_best_action(optimal_goal_q(P, gamma))
