@@ -45,14 +45,15 @@ def _as_float_array(x: Any, name: str) -> np.ndarray:
         arr = np.asarray(x, dtype=np.float64)
     except (TypeError, ValueError) as err:
         raise TypeError(f"{name} must be a numeric numpy array, got {type(x).__name__} ({err})") from None
-    if not np.all(np.isfinite(arr)):
+    # One cheap reduction first: a NaN or inf anywhere makes the sum non-finite.
+    if not np.isfinite(arr.sum()) and not np.all(np.isfinite(arr)):
         bad = tuple(int(i) for i in np.argwhere(~np.isfinite(arr))[0])
         raise ValueError(f"{name} must be finite, got {arr[bad]} at index {bad}")
     return arr
 
 
 def _rows_sum_to_one(arr: np.ndarray, name: str, what: str) -> None:
-    if np.any(arr < 0):
+    if arr.size and arr.min() < 0:
         bad = tuple(int(i) for i in np.argwhere(arr < 0)[0])
         raise ValueError(f"{name} must be non-negative, got {arr[bad]:.3g} at index {bad}")
     sums = arr.sum(axis=-1)
@@ -113,13 +114,22 @@ def _sparse_rows(P: np.ndarray) -> scipy.sparse.csr_matrix:
     return scipy.sparse.csr_matrix(P.reshape(S * A, S))
 
 
+def _policy_rows(P_rows: scipy.sparse.csr_matrix, pi: np.ndarray) -> scipy.sparse.csr_matrix:
+    """Sparse ``P_pi`` from sparse ``P`` rows ``(S * A, S)`` and ``pi`` ``(S, A)``: sum the A rows of each state."""
+    S, A = pi.shape
+    weights = scipy.sparse.csr_matrix(
+        (pi.ravel(), np.arange(S * A), np.arange(0, S * A + 1, A)), shape=(S, S * A)
+    )  # weights[s, s * A + a] = pi[s, a]
+    return (weights @ P_rows).tocsr()
+
+
 def policy_transition(P: np.ndarray, pi: np.ndarray) -> np.ndarray:
     """State-to-state transitions under ``pi``: ``P_pi[s, x] = sum_a pi[s, a] P[s, a, x]``, shape ``(S, S)``."""
     P = check_transitions(P)
     pi = check_policy(pi, P.shape[0], P.shape[1])
     if pi.ndim != 2:
         raise ValueError(f"pi must have shape (S, A) = {P.shape[:2]}, got shape {pi.shape}")
-    return np.einsum("sa,sax->sx", pi, P)
+    return _policy_rows(_sparse_rows(P), pi).toarray()
 
 
 def discounted_occupancy(P: np.ndarray, pi: np.ndarray, gamma: float) -> np.ndarray:
@@ -129,17 +139,21 @@ def discounted_occupancy(P: np.ndarray, pi: np.ndarray, gamma: float) -> np.ndar
     geometric (``Pr(Delta = k) = (1 - gamma) gamma^(k - 1)``) and ``pi`` acts after the first step. Each ``M[s, a]``
     sums to 1.
 
-    Cost: one dense LU of the ``(S, S)`` matrix ``I - gamma P_pi`` solved for ``S`` right-hand sides (its inverse),
-    then a sparse-times-dense product with ``P`` (a few non-zeros per row). Solving
-    ``(I - gamma P_pi)^T X = P^T`` directly would need ``S * A`` right-hand sides.
+    Cost: the inverse of the dense ``(S, S)`` matrix ``I - gamma P_pi`` (``S`` right-hand sides), then a
+    sparse-times-dense product with ``P``, which has a few non-zeros per row. Solving ``(I - gamma P_pi)^T X = P^T``
+    directly would need ``S * A`` right-hand sides: about ``A`` times the work.
     """
     gamma = check_gamma(gamma)
-    P_pi = policy_transition(P, pi)
-    S, A, _ = np.shape(P)
-    system = np.eye(S) - gamma * P_pi
-    inverse = scipy.linalg.lu_solve(scipy.linalg.lu_factor(system, check_finite=False), np.eye(S), check_finite=False)
-    M = (1.0 - gamma) * (_sparse_rows(np.asarray(P, dtype=np.float64)) @ inverse)
-    return np.asarray(M).reshape(S, A, S)
+    P = check_transitions(P)
+    S, A, _ = P.shape
+    pi = check_policy(pi, S, A)
+    if pi.ndim != 2:
+        raise ValueError(f"pi must have shape (S, A) = ({S}, {A}), got shape {pi.shape}")
+    P_rows = _sparse_rows(P)
+    system = np.eye(S) - gamma * _policy_rows(P_rows, pi).toarray()
+    inverse = scipy.linalg.inv(system, overwrite_a=True, check_finite=False)
+    # Scale the sparse factor, not the dense (S * A, S) result: one pass over the output fewer.
+    return np.asarray((P_rows * (1.0 - gamma)) @ inverse).reshape(S, A, S)
 
 
 def marginal(M: np.ndarray, p_sa: np.ndarray) -> np.ndarray:

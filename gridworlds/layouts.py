@@ -101,6 +101,8 @@ def parse_map(layout: Sequence[str]) -> np.ndarray:
 def resolve_layout(layout: str | Sequence[str], size: int | None = None) -> tuple[str, ...]:
     """Turn a layout name or a map into the map's rows (validated)."""
     if isinstance(layout, str):
+        if layout not in NAMED_LAYOUTS and layout and set(layout) <= {WALL, FREE, "\n"}:
+            parse_map(layout)  # raises the "single string" error with its advice
         if layout not in NAMED_LAYOUTS:
             raise ValueError(
                 f"unknown layout {layout!r}; expected one of {sorted(NAMED_LAYOUTS)} or a map as a list of strings"
