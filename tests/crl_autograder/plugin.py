@@ -1,0 +1,386 @@
+"""pytest hooks of the autograder (loaded by ``tests/conftest.py``).
+
+Options
+    ``--impl=IMPL``          what to grade: ``assignment`` (default), ``solutions``, a package name, or a directory
+    ``--gradescope-json=P``  write Gradescope's ``results.json`` to ``P`` (atomically, after every test, and at the end)
+    ``--grader-timeout-scale=X``  multiply every per-call timeout (slow machines)
+    ``--grader-memory-mb=N`` memory cap of a worker process (default 2048)
+    ``--grader-debug``       show the grader's own traceback on internal errors
+
+Markers (graded tests live under ``tests/questions/``; each needs a question and points)
+    ``@pytest.mark.question("q1")`` (usually as a module-level ``pytestmark``), ``@pytest.mark.points(3)``,
+    ``@pytest.mark.hidden`` (implied for ``tests/questions/hidden/``), and ``@pytest.mark.meta`` for the grader's own
+    tests. Test names carry their question (``test_q1_...``) so ``pytest -k q1`` runs one question.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from . import QUESTION_MODULES, QUESTION_POINTS, QUESTION_TITLES
+from .feedback import Feedback, describe_failure
+from .sandbox import DEFAULT_MEMORY_MB, DEFAULT_TIMEOUT, StudentFailure, Submission, resolve_impl
+
+#: Longest ``output`` of one test in results.json.
+MAX_OUTPUT_CHARS = 4000
+QUESTIONS_DIR = Path(__file__).resolve().parent.parent / "questions"
+HIDDEN_DIR = QUESTIONS_DIR / "hidden"
+
+
+def pytest_addoption(parser: pytest.Parser) -> None:
+    group = parser.getgroup("crl-autograder", "contrastive RL autograder")
+    group.addoption("--impl", default="assignment", help="implementation to grade: package name or directory")
+    group.addoption("--gradescope-json", default=None, metavar="PATH", help="write Gradescope results.json here")
+    group.addoption("--grader-timeout-scale", type=float, default=1.0, help="multiply every per-call timeout")
+    group.addoption("--grader-memory-mb", type=int, default=DEFAULT_MEMORY_MB, help="memory cap of a worker (MB)")
+    group.addoption("--grader-debug", action="store_true", help="show tracebacks of internal grader errors")
+
+
+@dataclass
+class Graded:
+    nodeid: str
+    name: str
+    question: str
+    points: float
+    hidden: bool
+    doc: str
+    number: str = ""
+    outcome: str = "not run"
+    output: str = "not run: grading stopped before this test finished (time limit or a crash of the grader)"
+    seconds: float = 0.0
+
+
+@dataclass
+class State:
+    impl: str
+    directory: str
+    json_path: str | None
+    start: float = field(default_factory=time.time)
+    tests: dict[str, Graded] = field(default_factory=dict)
+    submission: Submission | None = None
+    collection_errors: list[str] = field(default_factory=list)
+
+
+_STATE_KEY = pytest.StashKey[State]()
+
+
+def _state(config: pytest.Config) -> State:
+    return config.stash[_STATE_KEY]
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    for line in (
+        "points(n): points a graded test is worth",
+        "question(q): the question a graded test belongs to (q1 ... q6)",
+        "hidden: a hidden graded test (left out of the student release)",
+        "meta: a test of the grader itself (not graded)",
+    ):
+        config.addinivalue_line("markers", line)
+    impl = config.getoption("--impl")
+    directory, _ = resolve_impl(impl, str(config.rootpath))
+    json_path = config.getoption("--gradescope-json")
+    config.stash[_STATE_KEY] = State(impl=impl, directory=directory, json_path=os.path.abspath(json_path) if json_path else None)
+    if json_path:
+        _write_results(config)
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    st = config.stash.get(_STATE_KEY, None)
+    if st is not None and st.submission is not None:
+        st.submission.close()
+        st.submission = None
+
+
+def is_graded(item: pytest.Item) -> bool:
+    try:
+        path = Path(str(item.path)).resolve()
+    except (AttributeError, OSError):
+        return False
+    return QUESTIONS_DIR in path.parents
+
+
+def pytest_collection_modifyitems(session: pytest.Session, config: pytest.Config, items: list[pytest.Item]) -> None:
+    st = _state(config)
+    problems = []
+    counters: dict[str, int] = {}
+    for item in items:
+        if not is_graded(item):
+            continue
+        q_mark = item.get_closest_marker("question")
+        p_mark = item.get_closest_marker("points")
+        if q_mark is None or p_mark is None or not q_mark.args or not p_mark.args:
+            problems.append(f"{item.nodeid}: a graded test needs @pytest.mark.question(...) and @pytest.mark.points(...)")
+            continue
+        q = str(q_mark.args[0])
+        if q not in QUESTION_POINTS:
+            problems.append(f"{item.nodeid}: unknown question {q!r}")
+            continue
+        if not item.name.startswith(f"test_{q}_"):
+            problems.append(f"{item.nodeid}: a test of {q} must be named test_{q}_...")
+        hidden = item.get_closest_marker("hidden") is not None or HIDDEN_DIR in Path(str(item.path)).resolve().parents
+        if hidden and item.get_closest_marker("hidden") is None:
+            item.add_marker(pytest.mark.hidden)
+        doc = (getattr(item, "function", None).__doc__ or "").strip().splitlines() if hasattr(item, "function") else []
+        counters[q] = counters.get(q, 0) + 1
+        st.tests[item.nodeid] = Graded(
+            nodeid=item.nodeid,
+            name=item.name,
+            question=q,
+            points=float(p_mark.args[0]),
+            hidden=hidden,
+            doc=doc[0] if doc else "",
+            number=f"{q[1:]}.{counters[q]}",
+        )
+    if problems:
+        raise pytest.UsageError("malformed graded tests:\n" + "\n".join(problems))
+    # Deselected tests (e.g. by -k) are dropped after this hook; keep only the ones that will run.
+
+
+def pytest_deselected(items: list[pytest.Item]) -> None:
+    if not items:
+        return
+    st = _state(items[0].config)
+    for item in items:
+        st.tests.pop(item.nodeid, None)
+
+
+def pytest_collection_finish(session: pytest.Session) -> None:
+    st = _state(session.config)
+    # Renumber after deselection so Gradescope's numbers follow the order of the tests that run.
+    counters: dict[str, int] = {}
+    for g in st.tests.values():
+        counters[g.question] = counters.get(g.question, 0) + 1
+        g.number = f"{g.question[1:]}.{counters[g.question]}"
+    if st.json_path:
+        _write_results(session.config)
+
+
+# -- the submission, one per session ---------------------------------------------------------------------------------
+def get_submission(config: pytest.Config) -> Submission:
+    st = _state(config)
+    if st.submission is None:
+        st.submission = Submission(
+            st.directory,
+            label=st.impl,
+            timeout=DEFAULT_TIMEOUT * config.getoption("--grader-timeout-scale"),
+            memory_mb=config.getoption("--grader-memory-mb"),
+        )
+    return st.submission
+
+
+class Student:
+    """The student's module for the current test's question; every call runs in that module's worker."""
+
+    def __init__(self, submission: Submission, module: str, timeout_scale: float) -> None:
+        self.submission = submission
+        self.module = module
+        self.scale = timeout_scale
+
+    def call(self, func: str, *args: Any, shown: str | None = None, timeout: float | None = None, **kwargs: Any) -> Any:
+        """``module.func(*args, **kwargs)`` in the worker; a failure becomes ``Feedback`` naming the call."""
+        return self.probe(
+            "call", shown=shown or f"{self.module}.{func}(...)", timeout=timeout, func=func, args=list(args), kwargs=kwargs
+        )
+
+    def probe(self, probe: str, *, shown: str, timeout: float | None = None, **kwargs: Any) -> Any:
+        t = None if timeout is None else timeout * self.scale
+        try:
+            return self.submission.run(self.module, probe, timeout=t, **kwargs)
+        except StudentFailure as failure:
+            raise Feedback(describe_failure(shown, failure)) from None
+
+
+@pytest.fixture
+def student(request: pytest.FixtureRequest) -> Student:
+    """The student's module of this test's question (``sampling`` for q1, ...), run in a sandboxed worker."""
+    mark = request.node.get_closest_marker("question")
+    if mark is None:
+        raise RuntimeError("the student fixture is for graded tests (with a question marker)")
+    config = request.config
+    return Student(get_submission(config), QUESTION_MODULES[mark.args[0]], config.getoption("--grader-timeout-scale"))
+
+
+# -- reports ---------------------------------------------------------------------------------------------------------
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo) -> Any:
+    outcome = yield
+    report = outcome.get_result()
+    if not is_graded(item) or not report.failed or call.excinfo is None:
+        return
+    exc = call.excinfo.value
+    if isinstance(exc, Feedback):
+        text = str(exc)
+    elif isinstance(exc, StudentFailure):
+        text = describe_failure("your code", exc)
+    else:
+        text = (
+            f"Internal grader error ({type(exc).__name__}: {str(exc)[:300]}). This is not your fault: "
+            "please tell the course staff."
+        )
+        if item.config.getoption("--grader-debug"):
+            text += "\n" + str(report.longrepr)
+    report.longrepr = text
+    report.sections = []  # captured output of the grader is not for students
+
+
+def _record(config: pytest.Config, report: pytest.TestReport) -> None:
+    st = _state(config)
+    g = st.tests.get(report.nodeid)
+    if g is None:
+        return
+    g.seconds += report.duration
+    if report.when == "setup":
+        g.outcome = "running"
+    if report.failed:
+        if g.outcome != "failed":
+            g.outcome = "failed"
+            g.output = str(report.longrepr) if isinstance(report.longrepr, str) else _short(report)
+    elif report.skipped:
+        g.outcome = "failed"
+        g.output = "skipped (counts as not passed)"
+    elif report.when == "call" and g.outcome == "running":
+        g.outcome = "passed"
+        g.output = ""
+    if report.when == "teardown" and st.json_path:
+        _write_results(config)
+
+
+def _short(report: pytest.TestReport) -> str:
+    text = str(report.longrepr)
+    return text[-MAX_OUTPUT_CHARS:]
+
+
+class _Recorder:
+    def __init__(self, config: pytest.Config) -> None:
+        self.config = config
+
+    @pytest.hookimpl(trylast=True)
+    def pytest_runtest_logreport(self, report: pytest.TestReport) -> None:
+        _record(self.config, report)
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_sessionstart(session: pytest.Session) -> None:
+    session.config.pluginmanager.register(_Recorder(session.config), "crl-recorder")
+
+
+def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
+    st = _state(session.config)
+    for g in st.tests.values():
+        if g.outcome == "running":
+            g.outcome = "failed"
+    reporter = session.config.pluginmanager.get_plugin("terminalreporter")
+    if reporter is not None:
+        for rep in reporter.stats.get("error", []):
+            if getattr(rep, "when", None) is None and hasattr(rep, "nodeid"):
+                st.collection_errors.append(rep.nodeid or "<collection>")
+    if st.submission is not None:
+        st.submission.close()
+        st.submission = None
+    if st.json_path:
+        _write_results(session.config, final=True)
+
+
+# -- results ---------------------------------------------------------------------------------------------------------
+def score_of(g: Graded) -> float:
+    return g.points if g.outcome == "passed" else 0.0
+
+
+def per_question(st: State) -> dict[str, dict[str, float]]:
+    table: dict[str, dict[str, float]] = {}
+    for g in st.tests.values():
+        row = table.setdefault(g.question, {"score": 0.0, "max": 0.0, "passed": 0, "tests": 0})
+        row["score"] += score_of(g)
+        row["max"] += g.points
+        row["passed"] += g.outcome == "passed"
+        row["tests"] += 1
+    return dict(sorted(table.items()))
+
+
+def _cut(text: str) -> str:
+    return text if len(text) <= MAX_OUTPUT_CHARS else text[: MAX_OUTPUT_CHARS - 40] + "\n... [output cut]"
+
+
+def results_dict(config: pytest.Config, final: bool = False) -> dict:
+    st = _state(config)
+    tests = []
+    for g in sorted(st.tests.values(), key=lambda g: (g.question, [int(x) for x in g.number.split(".")])):
+        title = f"{g.question.upper()} {g.name}" + (f": {g.doc}" if g.doc else "")
+        tests.append(
+            {
+                "name": title[:300],
+                "number": g.number,
+                "score": score_of(g),
+                "max_score": g.points,
+                "status": "passed" if g.outcome == "passed" else "failed",
+                "output": _cut(g.output),
+                "visibility": "hidden" if g.hidden else "visible",
+                "tags": [g.question] + (["hidden"] if g.hidden else []),
+            }
+        )
+    table = per_question(st)
+    lines = [f"{QUESTION_TITLES.get(q, q)}: {row['score']:g} / {row['max']:g}" for q, row in table.items()]
+    if not final:
+        lines.insert(0, "Grading did not finish: tests not run score 0.")
+    if st.collection_errors:
+        lines.append("Some tests could not be collected (a grader problem; tell the course staff).")
+    return {
+        "score": float(sum(t["score"] for t in tests)),
+        "execution_time": round(time.time() - st.start, 2),
+        "output": "\n".join(lines),
+        "tests": tests,
+    }
+
+
+def _write_results(config: pytest.Config, final: bool = False) -> None:
+    st = _state(config)
+    assert st.json_path is not None
+    data = json.dumps(results_dict(config, final), indent=1)
+    directory = os.path.dirname(st.json_path) or "."
+    os.makedirs(directory, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=".results-", suffix=".json", dir=directory)
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, st.json_path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+
+
+def pytest_terminal_summary(terminalreporter: Any, exitstatus: int, config: pytest.Config) -> None:
+    st = _state(config)
+    if not st.tests:
+        return
+    table = per_question(st)
+    tr = terminalreporter
+    tr.write_sep("=", f"points per question (--impl={st.impl})")
+    width = max(len(QUESTION_TITLES.get(q, q)) for q in table) + 2
+    tr.write_line(f"{'question':<{width}}{'tests passed':>14}{'points':>16}")
+    total = total_max = 0.0
+    for q, row in table.items():
+        full = QUESTION_POINTS.get(q)
+        note = "" if full is None or row["max"] == full else f"   (of {full}; not all of its tests ran)"
+        tr.write_line(
+            f"{QUESTION_TITLES.get(q, q):<{width}}{int(row['passed']):>8} / {int(row['tests']):<4}"
+            f"{row['score']:>9g} / {row['max']:<5g}{note}"
+        )
+        total += row["score"]
+        total_max += row["max"]
+    tr.write_line(f"{'total':<{width}}{'':>14}{total:>9g} / {total_max:<5g}")
+    if st.json_path:
+        tr.write_line(f"Gradescope results written to {st.json_path}")

@@ -1,0 +1,327 @@
+"""Trusted functions that run inside a worker, next to the student's module.
+
+A probe receives plain data (numbers, strings, numpy arrays) from the grader, builds the objects the student's
+function expects (a ``numpy.random.Generator``, a ``gridworlds.Dataset``, a torch tensor, a reference sampler), calls
+the student's code and turns what comes back into plain data again. Torch modules never leave the worker: a probe
+that trains a critic returns its ``logit_table()`` and its log, not the network.
+
+Argument tags (made by ``sandbox.rng`` etc. in the grader)::
+
+    {"__rng__": seed}                      -> numpy.random.default_rng(seed)
+    {"__dataset__": {states, actions, n_states, n_actions, goals}} -> gridworlds.Dataset
+    {"__tensor__": array, "grad": bool}    -> torch.tensor(array)
+    {"__exact_sampler__": {P, pi, gamma, seed}} -> a positive-pair sampler drawing futures from the exact M
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+import sys
+import traceback
+import types
+from typing import Any
+
+import numpy as np
+
+#: Name under which a submission directory is imported, as a package (so ``from .sampling import ...`` works).
+PACKAGE = "crl_submission"
+_TEXT_LIMIT = 3000
+
+
+class StudentError(Exception):
+    """The student's code failed (import error, exception, wrong kind of object); ``info`` describes it."""
+
+    def __init__(self, info: dict) -> None:
+        super().__init__(info.get("message", ""))
+        self.info = info
+
+
+def _cut(text: str, limit: int = _TEXT_LIMIT) -> str:
+    text = str(text)
+    return text if len(text) <= limit else text[: limit - 20] + " ... [cut]"
+
+
+def describe_exception(err: BaseException, directory: str, where: str) -> dict:
+    """Type, message and the traceback frames that lie in the student's files (never the grader's)."""
+    frames = []
+    for fr in traceback.extract_tb(err.__traceback__):
+        if os.path.abspath(fr.filename).startswith(os.path.abspath(directory) + os.sep):
+            frames.append(f'  File "{os.path.basename(fr.filename)}", line {fr.lineno}, in {fr.name}\n    {fr.line}')
+    try:
+        message = str(err)
+    except Exception:  # noqa: BLE001 - a hostile __str__
+        message = "<unprintable message>"
+    return {
+        "kind": where,
+        "type": type(err).__name__,
+        "message": _cut(message, 1500),
+        "traceback": _cut("\n".join(frames[-6:]), 2500),
+    }
+
+
+class StudentModule:
+    """Imports ``<directory>/<name>.py`` on first use, as ``crl_submission.<name>``; remembers an import failure."""
+
+    def __init__(self, directory: str, name: str) -> None:
+        self.directory = directory
+        self.name = name
+        self._module: types.ModuleType | None = None
+        self._error: dict | None = None
+
+    def get(self) -> types.ModuleType:
+        if self._module is not None:
+            return self._module
+        if self._error is not None:
+            raise StudentError(self._error)
+        path = os.path.join(self.directory, self.name + ".py")
+        if not os.path.isfile(path):
+            self._error = {
+                "kind": "missing",
+                "type": "FileNotFoundError",
+                "message": f"{self.name}.py is not in the submission",
+                "traceback": "",
+            }
+            raise StudentError(self._error)
+        if PACKAGE not in sys.modules:
+            # A synthetic package: the student's __init__.py (if any) is not run, so it cannot break every question.
+            pkg = types.ModuleType(PACKAGE)
+            pkg.__path__ = [self.directory]
+            pkg.__package__ = PACKAGE
+            sys.modules[PACKAGE] = pkg
+        try:
+            self._module = importlib.import_module(f"{PACKAGE}.{self.name}")
+        except BaseException as err:  # noqa: BLE001 - SyntaxError, SystemExit, anything at import time
+            self._error = describe_exception(err, self.directory, where="import")
+            if isinstance(err, SyntaxError):
+                self._error["traceback"] = f'  File "{self.name}.py", line {err.lineno}\n    {(err.text or "").rstrip()}'
+            raise StudentError(self._error) from None
+        return self._module
+
+    def function(self, name: str) -> Any:
+        module = self.get()
+        fn = getattr(module, name, None)
+        if fn is None or not callable(fn):
+            raise StudentError(
+                {
+                    "kind": "missing",
+                    "type": "AttributeError",
+                    "message": f"{self.name}.py has no function or class named {name}",
+                    "traceback": "",
+                }
+            )
+        return fn
+
+
+# -- arguments ------------------------------------------------------------------------------------------------------
+def _exact_sampler(P: np.ndarray, pi: np.ndarray, gamma: float, seed: int) -> Any:
+    """A positive-pair sampler that needs no student code: ``(s, a)`` uniform over the dataset's transitions and the
+    future drawn from the exact occupancy ``M[s, a]`` (``gridworlds.exact``). It keeps its own generator, so the
+    pairs do not depend on how the caller seeds or shares its ``rng``."""
+    from gridworlds import exact
+
+    cdf = np.cumsum(exact.discounted_occupancy(P, pi, gamma), axis=-1)
+    S = P.shape[0]
+    own = np.random.default_rng(seed)
+
+    def sampler(dataset: Any, batch_size: int, gamma_: float = gamma, rng: Any = None, **_: Any) -> tuple:
+        states, actions = np.asarray(dataset.states), np.asarray(dataset.actions)
+        n, T = actions.shape
+        i = own.integers(n, size=int(batch_size))
+        t = own.integers(T, size=int(batch_size))
+        s, a = states[i, t], actions[i, t]
+        u = own.random(int(batch_size))
+        x = np.minimum((u[:, None] > cdf[s, a]).sum(axis=1), S - 1)
+        return s.astype(np.int64), a.astype(np.int64), x.astype(np.int64)
+
+    return sampler
+
+
+def build(value: Any) -> Any:
+    """Turn tagged plain data from the grader into the objects the student's function takes."""
+    if isinstance(value, dict):
+        if "__rng__" in value:
+            return np.random.default_rng(int(value["__rng__"]))
+        if "__dataset__" in value:
+            from gridworlds.data import Dataset
+
+            d = value["__dataset__"]
+            goals = d.get("goals")
+            return Dataset(
+                states=np.asarray(d["states"], dtype=np.int64),
+                actions=np.asarray(d["actions"], dtype=np.int64),
+                n_states=int(d["n_states"]),
+                n_actions=int(d["n_actions"]),
+                goals=None if goals is None else np.asarray(goals, dtype=np.int64),
+            )
+        if "__tensor__" in value:
+            import torch
+
+            t = torch.tensor(np.asarray(value["__tensor__"]))
+            if value.get("grad"):
+                t.requires_grad_(True)
+            return t
+        if "__exact_sampler__" in value:
+            d = value["__exact_sampler__"]
+            return _exact_sampler(np.asarray(d["P"]), np.asarray(d["pi"]), float(d["gamma"]), int(d["seed"]))
+        return {k: build(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [build(v) for v in value]
+    return value
+
+
+# -- results --------------------------------------------------------------------------------------------------------
+def plain(value: Any, depth: int = 0) -> Any:
+    """What the student returned, as plain data; anything else becomes ``{"__object__": type name}``."""
+    if depth > 20:
+        return {"__object__": "deeply nested value"}
+    if isinstance(value, np.ndarray):
+        if value.dtype.hasobject:
+            return {"__object__": "numpy array of dtype object"}
+        return value
+    mod = type(value).__module__.split(".")[0]
+    if mod == "torch":
+        import torch
+
+        if isinstance(value, torch.Tensor):
+            return {"__torch__": value.detach().cpu().numpy(), "requires_grad": bool(value.requires_grad)}
+    if isinstance(value, (bool, int, float, str, np.generic)) or value is None:
+        return value.item() if isinstance(value, np.generic) else value
+    if isinstance(value, (tuple, list)):
+        return {"__seq__": type(value).__name__, "items": [plain(v, depth + 1) for v in value]}
+    if isinstance(value, dict):
+        return {"__dict__": {str(k): plain(v, depth + 1) for k, v in value.items()}}
+    return {"__object__": type(value).__name__}
+
+
+def _call(fn: Any, directory: str, *args: Any, **kwargs: Any) -> Any:
+    try:
+        return fn(*args, **kwargs)
+    except BaseException as err:  # noqa: BLE001 - SystemExit included
+        raise StudentError(describe_exception(err, directory, where="call")) from None
+
+
+def _attempt(fn: Any, directory: str, *args: Any, **kwargs: Any) -> dict:
+    """Run one piece of a multi-part probe; its failure is reported without hiding the other parts."""
+    try:
+        return {"ok": True, "value": plain(fn(*args, **kwargs))}
+    except BaseException as err:  # noqa: BLE001
+        return {"ok": False, "error": describe_exception(err, directory, where="call")}
+
+
+# -- probes ---------------------------------------------------------------------------------------------------------
+def probe_call(mod: StudentModule, func: str, args: list | None = None, kwargs: dict | None = None) -> Any:
+    """``module.func(*args, **kwargs)`` and its result as plain data."""
+    fn = mod.function(func)
+    return plain(_call(fn, mod.directory, *build(args or []), **build(kwargs or {})))
+
+
+def probe_loss(mod: StudentModule, func: str, logits: np.ndarray) -> dict:
+    """A loss of a ``(B, B)`` logit matrix: its value, whether it is a torch scalar, and its gradient by autograd."""
+    import torch
+
+    torch.set_num_threads(1)
+    fn = mod.function(func)
+    x = torch.tensor(np.asarray(logits, dtype=np.float64), requires_grad=True)
+    out = _call(fn, mod.directory, x)
+    result: dict = {"is_tensor": isinstance(out, torch.Tensor)}
+    if not isinstance(out, torch.Tensor):
+        result["value"] = plain(out)
+        return result
+    result["shape"] = list(out.shape)
+    result["value"] = out.detach().cpu().numpy().astype(np.float64)
+    result["requires_grad"] = bool(out.requires_grad)
+    if out.requires_grad and out.numel() == 1:
+        try:
+            out.backward()
+            result["grad"] = None if x.grad is None else x.grad.detach().numpy().copy()
+        except BaseException as err:  # noqa: BLE001
+            result["grad_error"] = describe_exception(err, mod.directory, where="call")
+    return result
+
+
+def probe_critic(
+    mod: StudentModule,
+    n_states: int,
+    n_actions: int,
+    parametrisation: str,
+    seed: int,
+    states: np.ndarray,
+    actions: np.ndarray,
+    goals: np.ndarray,
+    options: dict | None = None,
+) -> dict:
+    """Build ``Critic(...)`` (seeded) and evaluate every entry point on the same inputs, each part on its own."""
+    import torch
+
+    torch.set_num_threads(1)
+    torch.manual_seed(seed)
+    cls = mod.function("Critic")
+    critic = _call(cls, mod.directory, n_states, n_actions, parametrisation=parametrisation, **(options or {}))
+    out: dict = {"is_module": isinstance(critic, torch.nn.Module)}
+    s, a, g = (torch.as_tensor(np.asarray(v, dtype=np.int64)) for v in (states, actions, goals))
+    with torch.no_grad():
+        out["forward"] = _attempt(lambda: critic(s, a, g), mod.directory)
+        out["pairwise"] = _attempt(lambda: critic.pairwise(s, a, g), mod.directory)
+        out["table"] = _attempt(lambda: critic.logit_table(), mod.directory)
+        if parametrisation in ("inner_product", "l2"):
+            out["phi"] = _attempt(lambda: critic.phi(s, a), mod.directory)
+            out["psi"] = _attempt(lambda: critic.psi(g), mod.directory)
+    if isinstance(critic, torch.nn.Module):
+        out["n_parameters"] = int(sum(p.numel() for p in critic.parameters()))
+    return out
+
+
+def probe_train(
+    mod: StudentModule,
+    dataset: dict,
+    kwargs: dict,
+    sampler: dict | None = None,
+    phi_psi: bool = False,
+) -> dict:
+    """``train_critic(dataset, **kwargs)`` (with the exact sampler injected if given); returns the learned
+    ``logit_table()``, the log, and for representation critics ``phi`` of every ``(s, a)`` and ``psi`` of every goal."""
+    import torch
+
+    torch.set_num_threads(1)
+    fn = mod.function("train_critic")
+    extra = {"sampler": build(sampler)} if sampler is not None else {}
+    result = _call(fn, mod.directory, build(dataset), **build(kwargs), **extra)
+    if not (isinstance(result, tuple) and len(result) == 2):
+        raise StudentError(
+            {"kind": "call", "type": "TypeError", "traceback": "",
+             "message": f"train_critic must return (critic, log), got {type(result).__name__}"}
+        )
+    critic, log = result
+    out: dict = {"log": plain(log)}
+    out["table"] = _attempt(lambda: critic.logit_table(), mod.directory)
+    if phi_psi:
+        d = build(dataset)
+        S, A = d.n_states, d.n_actions
+        s = torch.arange(S).repeat_interleave(A)
+        a = torch.arange(A).repeat(S)
+        with torch.no_grad():
+            out["phi"] = _attempt(lambda: critic.phi(s, a), mod.directory)
+            out["psi"] = _attempt(lambda: critic.psi(torch.arange(S)), mod.directory)
+    return out
+
+
+def probe_ping(mod: StudentModule) -> dict:
+    """Import the module (and nothing else); used to report an import error once per question."""
+    mod.get()
+    return {"ok": True}
+
+
+PROBES = {
+    "call": probe_call,
+    "loss": probe_loss,
+    "critic": probe_critic,
+    "train": probe_train,
+    "ping": probe_ping,
+}
+
+
+def run(mod: StudentModule, probe: str, kwargs: dict) -> Any:
+    if probe not in PROBES:
+        raise ValueError(f"unknown probe {probe}")
+    return PROBES[probe](mod, **kwargs)

@@ -1,0 +1,49 @@
+"""Small seeded problems the graded tests share, built in the grader from ``gridworlds`` (never from student code)."""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+
+import gridworlds
+from gridworlds import exact
+
+
+@lru_cache(maxsize=None)
+def grid(layout: str = "open", size: int | None = 3, slip: float = 0.0):
+    """``(env, P)`` of a named layout; ``open`` takes ``size``."""
+    kwargs = {"size": size} if layout == "open" else {}
+    env = gridworlds.make(layout, slip=slip, **kwargs)
+    return env, np.asarray(env.unwrapped.P, dtype=np.float64)
+
+
+def random_policy(S: int, A: int, seed: int, floor: float = 0.05) -> np.ndarray:
+    """A seeded random policy ``(S, A)`` with every probability at least ``floor / A`` (so every action is tried)."""
+    rng = np.random.default_rng(seed)
+    pi = rng.dirichlet(np.ones(A), size=S)
+    return (1 - floor) * pi + floor / A
+
+
+def random_mdp(S: int, A: int, seed: int, zeros: float = 0.0) -> np.ndarray:
+    """A seeded random transition tensor ``(S, A, S)``; a fraction ``zeros`` of entries is set to 0 (rows renormalised,
+    each row keeps at least one positive entry)."""
+    rng = np.random.default_rng(seed)
+    P = rng.random((S, A, S)) ** 3
+    if zeros:
+        mask = rng.random((S, A, S)) < zeros
+        mask[..., 0] &= ~mask.all(axis=-1)
+        P[mask] = 0.0
+    return P / P.sum(axis=-1, keepdims=True)
+
+
+def occupancy(P: np.ndarray, pi: np.ndarray, gamma: float) -> np.ndarray:
+    return exact.discounted_occupancy(P, pi, gamma)
+
+
+def ratio_by_definition(M: np.ndarray, p_sa: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(m, R)`` straight from SPEC's definitions (grader-side truth for Q2 and later questions)."""
+    m = np.einsum("sa,sax->x", p_sa, M)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        R = M / m[None, None, :]
+    return m, R
