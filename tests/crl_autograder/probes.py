@@ -260,8 +260,11 @@ def probe_critic(
     critic = _call(cls, mod.directory, n_states, n_actions, parametrisation=parametrisation, **(options or {}))
     out: dict = {"is_module": isinstance(critic, torch.nn.Module)}
     s, a, g = (torch.as_tensor(np.asarray(v, dtype=np.int64)) for v in (states, actions, goals))
+    B = len(s)
+    # forward on every (i, j) combination, row-major, so the grader can compare it with pairwise[i, j]
+    s2, a2, g2 = s.repeat_interleave(B), a.repeat_interleave(B), g.repeat(B)
     with torch.no_grad():
-        out["forward"] = _attempt(lambda: critic(s, a, g), mod.directory)
+        out["forward"] = _attempt(lambda: critic(s2, a2, g2), mod.directory)
         out["pairwise"] = _attempt(lambda: critic.pairwise(s, a, g), mod.directory)
         out["table"] = _attempt(lambda: critic.logit_table(), mod.directory)
         if parametrisation in ("inner_product", "l2"):

@@ -16,9 +16,22 @@ import sys
 import time
 import traceback
 
-_TESTS_DIR = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-# Appended, not prepended: nothing under tests/ may shadow an installed package (gridworlds, numpy, ...).
-sys.path.append(_TESTS_DIR)
+_PACKAGE_DIR = os.path.dirname(os.path.abspath(__file__))
+
+
+def _load_autograder_package() -> None:
+    """Import this package by its path: tests/ itself never goes on sys.path, where its gridworlds/ directory
+    would shadow the real gridworlds package as a namespace package."""
+    import importlib.util
+
+    if "crl_autograder" in sys.modules:
+        return
+    spec = importlib.util.spec_from_file_location(
+        "crl_autograder", os.path.join(_PACKAGE_DIR, "__init__.py"), submodule_search_locations=[_PACKAGE_DIR]
+    )
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["crl_autograder"] = module
+    spec.loader.exec_module(module)
 
 #: Characters of the student's printed output kept per request.
 CAPTURE_CHARS = 4000
@@ -75,6 +88,7 @@ def _write_all(fd: int, data: bytes) -> None:
 
 def main() -> None:
     submission_dir, module_name, req_fd, resp_fd = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
+    _load_autograder_package()
     from crl_autograder import probes, wire
 
     # The student's code must not read the request pipe by accident: stdin is /dev/null (the parent set it).
