@@ -261,3 +261,29 @@ def optimal_goal_policy(P: np.ndarray, gamma: float) -> np.ndarray:
     deterministic despite rounding. Other optimal tables exist wherever several moves tie.
     """
     return _lowest_best_action(optimal_goal_q(P, gamma))
+
+
+def reach_probability(P: np.ndarray, policy: np.ndarray, horizon: int) -> np.ndarray:
+    """Probability of arriving at the goal within ``horizon`` steps, ``H[s, g] = Pr(s_k = g for some 1 <= k <= horizon)``.
+
+    ``policy`` is an ``(S, G, A)`` probability table or an ``(S, G)`` action table, as in ``goal_values``. This is the
+    episodic success rate (the env's goal mode with ``max_episode_steps = horizon``) computed exactly: make ``g``
+    absorbing and propagate ``horizon`` steps. Returns ``(S, G)``.
+    """
+    P = check_transitions(P)
+    if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1:
+        raise ValueError(f"horizon must be a positive integer, got {horizon!r}")
+    S, A, _ = P.shape
+    table = _goal_policy_table(policy, S, A)
+    H = np.empty((S, S))
+    chunk = max(1, _GOAL_CHUNK_FLOATS // (S * S))
+    for start in range(0, S, chunk):
+        goals = np.arange(start, min(S, start + chunk))
+        P_pi = np.einsum("sga,sax->gsx", table[:, goals], P)  # (g, S, S)
+        arrive = P_pi[np.arange(len(goals)), :, goals]  # (g, S): one-step arrival probability
+        P_pi[np.arange(len(goals)), :, goals] = 0.0  # paths that arrive are counted once, then stop
+        h = np.zeros((len(goals), S))
+        for _ in range(int(horizon)):
+            h = arrive + np.einsum("gsx,gx->gs", P_pi, h)
+        H[:, goals] = h.T
+    return H
