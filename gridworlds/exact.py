@@ -264,7 +264,7 @@ def optimal_goal_policy(P: np.ndarray, gamma: float) -> np.ndarray:
 
 
 def reach_probability(P: np.ndarray, policy: np.ndarray, horizon: int) -> np.ndarray:
-    """Probability of arriving at the goal within ``horizon`` steps, ``H[s, g] = Pr(s_k = g for some 1 <= k <= horizon)``.
+    """Probability of arriving at the goal within ``horizon`` steps: ``H[s, g] = Pr(s_k = g, some 1 <= k <= horizon)``.
 
     ``policy`` is an ``(S, G, A)`` probability table or an ``(S, G)`` action table, as in ``goal_values``. This is the
     episodic success rate (the env's goal mode with ``max_episode_steps = horizon``) computed exactly: make ``g``
