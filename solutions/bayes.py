@@ -12,7 +12,8 @@ For one ``(s, a, g)`` the expected loss of a logit ``f`` is
     C*[s, a, g] = R / (1 + R),    R[s, a, g] = M[s, a, g] / m[g],    logit C* = log R      (Eq. 10, corrected)
 
 and the second derivative ``p_sa (M + m) sigmoid(f) (1 - sigmoid(f))`` is positive, so this is the unique minimum
-wherever ``p_sa (M + m) > 0``. Dividing by ``m[g]`` does not depend on the action, so ``argmax_a R = argmax_a M`` (Eq. 8).
+wherever ``p_sa (M + m) > 0``. Dividing by ``m[g]`` does not depend on the action, so
+``argmax_a R = argmax_a M`` (Eq. 8).
 
 Zero denominators: a goal with ``m[g] = 0`` is never a future of the data. For it ``R`` is set to ``0`` where
 ``M[s, a, g] = 0`` and to ``inf`` where ``M[s, a, g] > 0`` (possible only for pairs with ``p_sa[s, a] = 0``); ``C*`` is
@@ -24,6 +25,9 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+
+#: Entries of ``M`` above ``-NEGATIVE_TOLERANCE`` count as rounding of 0 and are clipped; lower ones are an error.
+NEGATIVE_TOLERANCE = 1e-12
 
 
 # -- validation (given) -----------------------------------------------------------------------------------------------
@@ -43,10 +47,16 @@ def check_occupancy_and_data(M: Any, p_sa: Any) -> tuple[np.ndarray, np.ndarray]
         raise ValueError(f"M must have shape (S, A, S), got {M.shape}")
     if p_sa.shape != M.shape[:2]:
         raise ValueError(f"p_sa must have shape (S, A) = {M.shape[:2]} to match M, got {p_sa.shape}")
-    if np.any(M < 0) or not np.allclose(M.sum(axis=2), 1.0, atol=1e-8):
-        raise ValueError("M must be non-negative with every M[s, a] summing to 1 (an occupancy measure)")
+    if M.size and M.min() < -NEGATIVE_TOLERANCE:
+        raise ValueError(f"M must be non-negative (an occupancy measure), got {M.min():.3g}")
+    if not np.allclose(M.sum(axis=2), 1.0, atol=1e-8):
+        raise ValueError("every M[s, a] must sum to 1 (an occupancy measure)")
+    # An exact linear solve can leave entries of -1e-16 where the true occupancy is 0; they are rounding, not data.
+    M = np.maximum(M, 0.0)
     if np.any(p_sa < 0) or abs(p_sa.sum() - 1.0) > 1e-8:
-        raise ValueError(f"p_sa must be a distribution over (s, a): non-negative, summing to 1, got sum {p_sa.sum():.6g}")
+        raise ValueError(
+            f"p_sa must be a distribution over (s, a): non-negative, summing to 1, got sum {p_sa.sum():.6g}"
+        )
     return M, p_sa
 
 
@@ -55,7 +65,8 @@ def future_marginal(M: np.ndarray, p_sa: np.ndarray) -> np.ndarray:
     """Marginal of future states ``m[g] = sum_{s, a} p_sa[s, a] M[s, a, g]``, shape ``(S,)``, summing to 1."""
     M, p_sa = check_occupancy_and_data(M, p_sa)
     # BEGIN SOLUTION
-    # hint: m[g] = sum over s and a of p_sa[s, a] * M[s, a, g]: one np.einsum or a broadcast product and a sum. Shape (S,).
+    # hint: m[g] = sum over s and a of p_sa[s, a] * M[s, a, g] (Eq. 7's denominator): one np.einsum, shape (S,).
+    # hint: gridworlds.exact.marginal computes the same thing and may be used.
     return np.einsum("sa,sag->g", p_sa, M)
     # END SOLUTION
 

@@ -32,7 +32,7 @@ PARAMETRISATIONS = ("mlp", "inner_product", "l2")
 LOSSES = ("binary_nce", "infonce")
 
 
-# -- Q3.1 losses --------------------------------------------------------------------------------------------------------
+# -- Q3.1 losses -----------------------------------------------------------------------------------------------------
 def _check_square_logits(logits: Any) -> torch.Tensor:
     if not isinstance(logits, torch.Tensor):
         raise TypeError(f"logits must be a torch.Tensor of shape (B, B), got {type(logits).__name__}")
@@ -78,7 +78,7 @@ def infonce_loss(logits: torch.Tensor, logsumexp_penalty: float = 0.0) -> torch.
     The first term is a ``B``-way cross-entropy: row ``i`` must pick its own future ``g_i`` among the batch's goals.
     It is unchanged when any constant ``c_i`` is added to row ``i``, so on its own it determines ``f`` only up to a
     per-``(s, a)`` constant: its minimisers are ``log R(s, a, g) + c(s, a)``, and ``c`` can change the greedy action
-    (``solutions.demos.infonce_constant_demo``). The penalty (coefficient ``c = logsumexp_penalty``) pins the constant:
+    (the course notes show an example). The penalty (coefficient ``c = logsumexp_penalty``) pins the constant:
     ``logsumexp_j L[i, j] - log B = log mean_j exp L[i, j]`` is ``log E_{g ~ m}[exp f(s, a, g)]`` for a large batch,
     which is 0 exactly when ``f = log R`` (because ``E_m[R] = 1``). (The penalty of the original contrastive RL code
     has no ``- log B``; it pins ``f = log R - log B`` instead, which changes no greedy action but every value.)
@@ -95,7 +95,7 @@ def infonce_loss(logits: torch.Tensor, logsumexp_penalty: float = 0.0) -> torch.
         raise ValueError(f"logsumexp_penalty must be >= 0, got {logsumexp_penalty}")
     # BEGIN SOLUTION
     # hint: the cross-entropy term is F.cross_entropy(logits, targets) with targets = torch.arange(B): the softmax runs
-    # hint: over goals j in each row i. The penalty uses torch.logsumexp(logits, dim=1) - math.log(B), squared, averaged.
+    # hint: over goals j in each row i. Penalty: (torch.logsumexp(logits, dim=1) - math.log(B)) ** 2, averaged.
     batch = logits.shape[0]
     targets = torch.arange(batch, device=logits.device)
     loss = F.cross_entropy(logits, targets)
@@ -110,7 +110,7 @@ def infonce_loss(logits: torch.Tensor, logsumexp_penalty: float = 0.0) -> torch.
 def _mlp(sizes: list[int]) -> nn.Sequential:
     """Linear layers with ReLU between them (none after the last)."""
     layers: list[nn.Module] = []
-    for i, (n_in, n_out) in enumerate(zip(sizes[:-1], sizes[1:])):
+    for i, (n_in, n_out) in enumerate(zip(sizes[:-1], sizes[1:], strict=True)):
         layers.append(nn.Linear(n_in, n_out))
         if i < len(sizes) - 2:
             layers.append(nn.ReLU())
@@ -147,7 +147,12 @@ class Critic(nn.Module):
         super().__init__()
         if parametrisation not in PARAMETRISATIONS:
             raise ValueError(f"parametrisation must be one of {PARAMETRISATIONS}, got {parametrisation!r}")
-        for name, value in (("n_states", n_states), ("n_actions", n_actions), ("repr_dim", repr_dim), ("hidden", hidden)):
+        for name, value in (
+            ("n_states", n_states),
+            ("n_actions", n_actions),
+            ("repr_dim", repr_dim),
+            ("hidden", hidden),
+        ):
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
         if isinstance(n_hidden, bool) or not isinstance(n_hidden, (int, np.integer)) or n_hidden < 0:
@@ -169,7 +174,9 @@ class Critic(nn.Module):
         if isinstance(x, np.ndarray):
             x = torch.from_numpy(x)
         if not isinstance(x, torch.Tensor) or x.dtype not in (torch.int64, torch.int32):
-            raise TypeError(f"{name} must be an int64 tensor of indices, got {type(x).__name__} {getattr(x, 'dtype', '')}")
+            raise TypeError(
+                f"{name} must be an int64 tensor of indices, got {type(x).__name__} {getattr(x, 'dtype', '')}"
+            )
         if x.ndim != 1:
             raise ValueError(f"{name} must have shape (B,), got {tuple(x.shape)}")
         if x.numel() and (int(x.min()) < 0 or int(x.max()) >= upper):
@@ -181,7 +188,9 @@ class Critic(nn.Module):
         states = self._check_indices(states, "states", self.n_states)
         actions = self._check_indices(actions, "actions", self.n_actions)
         if states.shape != actions.shape:
-            raise ValueError(f"states and actions must have the same shape, got {tuple(states.shape)}, {tuple(actions.shape)}")
+            raise ValueError(
+                f"states and actions must have the same shape, got {tuple(states.shape)}, {tuple(actions.shape)}"
+            )
         return torch.cat([F.one_hot(states, self.n_states), F.one_hot(actions, self.n_actions)], dim=1).float()
 
     def encode_goal(self, goals: torch.Tensor) -> torch.Tensor:
@@ -222,7 +231,7 @@ class Critic(nn.Module):
         # BEGIN SOLUTION
         # hint: mlp: self._mlp_pairwise(self.encode_state_action(states, actions), self.encode_goal(goals)).
         # hint: inner_product: L = phi(s, a) @ psi(g).T, (B, d) @ (d, B') -> (B, B').
-        # hint: l2: L[i, j] = self.bias - ||phi_i - psi_j||^2; expand ||x - y||^2 = |x|^2 - 2 x.y + |y|^2 (or broadcast).
+        # hint: l2: L[i, j] = self.bias - ||phi_i - psi_j||^2, where ||x - y||^2 = |x|^2 - 2 x.y + |y|^2.
         if self.parametrisation == "mlp":
             return self._mlp_pairwise(self.encode_state_action(states, actions), self.encode_goal(goals))
         phi, psi = self.phi(states, actions), self.psi(goals)
@@ -236,7 +245,7 @@ class Critic(nn.Module):
         """Logits ``f(s_b, a_b, g_b)`` of aligned triples, shape ``(B,)`` (the diagonal of ``pairwise``)."""
         # BEGIN SOLUTION
         # hint: the same three formulas as pairwise, but row by row: the mlp sees torch.cat of the two one-hot inputs
-        # hint: ((B, S + A + S) -> net -> squeeze), inner_product is (phi * psi).sum(1), l2 is b - ((phi - psi)**2).sum(1).
+        # hint: ((B, S + A + S) -> net -> squeeze), inner_product (phi * psi).sum(1), l2 b - ((phi - psi)**2).sum(1).
         if self.parametrisation == "mlp":
             x = torch.cat([self.encode_state_action(states, actions), self.encode_goal(goals)], dim=1)
             return self.net(x).squeeze(-1)
@@ -317,7 +326,12 @@ def batch_statistics(logits: torch.Tensor) -> dict[str, float]:
 
 
 def contrastive_step_loss(
-    critic: Critic, states: torch.Tensor, actions: torch.Tensor, futures: torch.Tensor, loss: str, config: TrainingConfig
+    critic: Critic,
+    states: torch.Tensor,
+    actions: torch.Tensor,
+    futures: torch.Tensor,
+    loss: str,
+    config: TrainingConfig,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """One batch's loss: the ``(B, B)`` logit matrix of the positive triples and the chosen loss on it.
 
@@ -382,8 +396,15 @@ def train_critic(
     if loss not in LOSSES:
         raise ValueError(f"loss must be one of {LOSSES}, got {loss!r}")
     config = resolve_config(
-        parametrisation, preset, n_steps=n_steps, batch_size=batch_size, lr=lr, repr_dim=repr_dim, hidden=hidden,
-        n_hidden=n_hidden, logsumexp_penalty=logsumexp_penalty,
+        parametrisation,
+        preset,
+        n_steps=n_steps,
+        batch_size=batch_size,
+        lr=lr,
+        repr_dim=repr_dim,
+        hidden=hidden,
+        n_hidden=n_hidden,
+        logsumexp_penalty=logsumexp_penalty,
     )
     if config.batch_size < 2 or config.n_steps < 1:
         raise ValueError(f"need batch_size >= 2 and n_steps >= 1, got {config.batch_size} and {config.n_steps}")
@@ -404,7 +425,9 @@ def train_critic(
         )
         critic.train()
         for step in tqdm(range(config.n_steps), disable=not progress, desc=f"critic ({parametrisation})"):
-            s, a, g = (torch.from_numpy(np.asarray(x, dtype=np.int64)) for x in sampler(dataset, config.batch_size, gamma, rng))
+            s, a, g = (
+                torch.from_numpy(np.asarray(x, dtype=np.int64)) for x in sampler(dataset, config.batch_size, gamma, rng)
+            )
             value, logits = contrastive_step_loss(critic, s, a, g, loss, config)
             optimiser.zero_grad(set_to_none=True)
             value.backward()

@@ -22,7 +22,7 @@ of at most ``gamma^T`` in total variation (``2.7e-5`` for ``T = 100``, ``gamma =
 end instead (``min(t + Delta, T)``) would put probability ``gamma^(T - t)`` on the last state of every trajectory,
 about ``gamma / ((1 - gamma) T)`` of all pairs (9% for ``T = 100``). With non-stationary data (a fixed start state)
 the anchors of long offsets come from early times, so the futures given ``(s, a)`` are a mixture over times; the law
-this sampler follows in that case is computed exactly by ``solutions.demos.positive_pair_distribution``.
+this sampler follows in that case can be computed exactly by enumerating every ``(i, t, Delta)``.
 """
 
 from __future__ import annotations
@@ -69,13 +69,17 @@ def trajectory_arrays(dataset: Any) -> tuple[np.ndarray, np.ndarray]:
         )
     states, actions = np.asarray(dataset.states), np.asarray(dataset.actions)
     if not (np.issubdtype(states.dtype, np.integer) and np.issubdtype(actions.dtype, np.integer)):
-        raise TypeError(f"dataset.states and dataset.actions must be integer arrays, got {states.dtype} and {actions.dtype}")
+        raise TypeError(
+            f"dataset.states and dataset.actions must be integer arrays, got {states.dtype} and {actions.dtype}"
+        )
     if states.ndim != 2 or actions.ndim != 2 or states.shape != (actions.shape[0], actions.shape[1] + 1):
         raise ValueError(
             f"dataset.states must be (n, T + 1) and dataset.actions (n, T), got {states.shape} and {actions.shape}"
         )
     if actions.shape[0] == 0 or actions.shape[1] == 0:
-        raise ValueError(f"the dataset needs at least one trajectory with at least one step, got actions {actions.shape}")
+        raise ValueError(
+            f"the dataset needs at least one trajectory with at least one step, got actions {actions.shape}"
+        )
     return states.astype(np.int64, copy=False), actions.astype(np.int64, copy=False)
 
 
@@ -98,7 +102,8 @@ def sample_future_offsets(gamma: float, size: int, rng: np.random.Generator) -> 
     size = _check_count(size, "size")
     rng = _check_rng(rng)
     # BEGIN SOLUTION
-    # hint: Delta is geometric with success probability 1 - gamma on {1, 2, ...}: Pr(Delta = k) = (1 - gamma) gamma^(k-1).
+    # hint: Delta is geometric with success probability 1 - gamma on {1, 2, ...}:
+    # hint: Pr(Delta = k) = (1 - gamma) gamma^(k - 1).
     # hint: numpy's Generator has a sampler for exactly this support; return an int64 array of shape (size,).
     return rng.geometric(1.0 - gamma, size=size).astype(np.int64)
     # END SOLUTION
