@@ -1,0 +1,1 @@
+"""Staff tools: crl-compare, crl-grade, crl-release and the assignment generator."""
