@@ -323,16 +323,9 @@ N_LABELLED = 2000  # K reward-labelled states x_k ~ m
 MLP_STEPS = 1200  # the "fast" mlp critic, trained longer: a few seconds
 
 
-def _q_from_samples(logits: np.ndarray, rewards: np.ndarray) -> np.ndarray:
-    try:
-        from solutions.rewards import q_from_samples
-    except ImportError:
-        return (np.exp(logits) * rewards).mean(axis=-1)
-    return np.asarray(q_from_samples(logits, rewards))
-
-
 def figure_rewards(out_dir: Path) -> Path:
     from solutions.critic import train_critic
+    from solutions.rewards import goal_set_rewards, outcome_rewards, q_from_samples, sample_reward_states
 
     env, base, pi, M, _ = _uniform_setup()
     data = _dataset(env, pi)
@@ -341,17 +334,15 @@ def figure_rewards(out_dir: Path) -> Path:
     S = base.n_states
     goal_set = [int(base.state_of[r, c]) for r, c in ((1, 11), (2, 11), (1, 10))]  # a corner of the top-right room
     bad = [int(base.state_of[r, c]) for r, c in ((3, 6), (3, 5), (3, 7))]  # the east-west doorway and its mouth
-    r_set = np.zeros(S)
-    r_set[goal_set] = 1.0
-    r_gb = r_set.copy()
-    r_gb[bad] = -1.0
+    r_set = goal_set_rewards(S, goal_set)
+    r_gb = outcome_rewards(S, goal_set, bad)
 
     critic, _ = train_critic(
         data, gamma=GAMMA, parametrisation="mlp", preset="fast", n_steps=MLP_STEPS, seed=SEED, progress=False
     )
     logits = critic.logit_table()  # (S, A, S)
-    x = np.random.default_rng(SEED).choice(S, size=N_LABELLED, p=m)
-    q_hat = _q_from_samples(logits[:, :, x], r_gb[x])  # (S, A)
+    x = sample_reward_states(m, N_LABELLED, np.random.default_rng(SEED))  # K states x_k ~ m
+    q_hat = q_from_samples(logits[:, :, x], r_gb[x])  # (S, A)
     sums = np.exp(logits[:, :, x])
     q_lecture = (sums * (r_gb[x] > 0)).sum(-1) / max(1, int((r_gb[x] > 0).sum())) - (sums * (r_gb[x] < 0)).sum(-1)
 
