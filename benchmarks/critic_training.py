@@ -1,0 +1,108 @@
+"""How fast does the contrastive critic reach the exact ratio, and how do the metrics move with the data size?
+
+    python benchmarks/critic_training.py                      # both studies, figure in benchmarks/out/
+    python benchmarks/critic_training.py --study time --parametrisations l2
+
+*time*: for each parametrisation, training runs of doubling length (``--steps`` 125, 250, ... up to the budget); each
+run starts from scratch with the learning-rate schedule spread over its own length. Reported: the wall time of the
+shortest run whose weighted Pearson reaches ``--target`` (0.95), with that run's excess loss and reach rate.
+
+*data*: the default training run on datasets of increasing size (number of trajectories of length 100); a plot of
+Pearson, excess loss and reach rate against the number of transitions.
+
+One process, one torch thread (``--threads``): run nothing else heavy at the same time, timings are wall-clock.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from instructor.compare import Config, run
+
+
+def time_to_target(parametrisations, target, max_steps, threads):
+    rows = []
+    for parametrisation in parametrisations:
+        steps, hit = 125, None
+        while steps <= max_steps:
+            config = Config(parametrisation=parametrisation, steps=steps, threads=threads, progress=False)
+            metrics = run(config)["metrics"]
+            keys = ("pearson", "excess_loss", "reach_rate_learned", "train_seconds")
+            row = {"parametrisation": parametrisation, "steps": steps, **{k: metrics[k] for k in keys}}
+            print(f"  {parametrisation:>13} {steps:>6} steps {row['train_seconds']:7.1f} s  "
+                  f"Pearson {row['pearson']:.4f}  excess {100 * row['excess_loss']:5.2f}%  "
+                  f"reach {100 * row['reach_rate_learned']:5.1f}%", flush=True)
+            rows.append(row)
+            if metrics["pearson"] >= target:
+                hit = row
+                break
+            steps *= 2
+        rows.append({"parametrisation": parametrisation, "reached": hit is not None,
+                     "seconds_to_target": None if hit is None else hit["train_seconds"]})
+    return rows
+
+
+def data_sweep(sizes, parametrisation, threads):
+    rows = []
+    for n in sizes:
+        config = Config(parametrisation=parametrisation, n_trajectories=n, threads=threads, progress=False)
+        metrics = run(config)["metrics"]
+        keys = ("pearson", "spearman", "excess_loss", "reach_rate_learned", "reach_rate_exact_ratio")
+        rows.append({"transitions": n * 100, **{k: metrics[k] for k in keys}})
+        print(f"  {n * 100:>8} transitions  Pearson {metrics['pearson']:.4f}  "
+              f"excess {100 * metrics['excess_loss']:5.2f}%  reach {100 * metrics['reach_rate_learned']:5.1f}%",
+              flush=True)
+    return rows
+
+
+def plot_sweep(rows, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    x = [r["transitions"] for r in rows]
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.4), constrained_layout=True)
+    for ax, key, label in zip(axes, ("pearson", "excess_loss", "reach_rate_learned"),
+                              ("weighted Pearson of $f$ vs $\\log R$", "excess loss over Bayes-optimal",
+                               "goal reached in 100 steps"), strict=True):
+        ax.plot(x, [r[key] for r in rows], "o-")
+        ax.set_xscale("log")
+        ax.set_xlabel("transitions in the dataset")
+        ax.set_title(label)
+    axes[0].axhline(0.95, color="k", linestyle="--", linewidth=1)
+    axes[1].axhline(0.05, color="k", linestyle="--", linewidth=1)
+    target = [0.9 * r["reach_rate_exact_ratio"] for r in rows]
+    axes[2].plot(x, target, "k--", linewidth=1, label="90% of exact-R greedy")
+    axes[2].legend()
+    fig.savefig(path, dpi=110)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--study", choices=["time", "data", "both"], default="both")
+    p.add_argument("--parametrisations", nargs="+", default=["mlp", "inner_product", "l2"])
+    p.add_argument("--target", type=float, default=0.95)
+    p.add_argument("--max-steps", type=int, default=8000)
+    p.add_argument("--sizes", type=int, nargs="+", default=[100, 300, 1000, 3000], help="numbers of trajectories")
+    p.add_argument("--sweep-parametrisation", default="mlp")
+    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--out", type=Path, default=Path("benchmarks/out"))
+    args = p.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    results = {}
+    if args.study in ("time", "both"):
+        print(f"time to weighted Pearson >= {args.target} (four_rooms, gamma 0.9, 1000 x 100 transitions)")
+        results["time"] = time_to_target(args.parametrisations, args.target, args.max_steps, args.threads)
+    if args.study in ("data", "both"):
+        print(f"metrics against dataset size ({args.sweep_parametrisation}, default training run)")
+        results["data"] = data_sweep(args.sizes, args.sweep_parametrisation, args.threads)
+        plot_sweep(results["data"], args.out / "metrics_vs_data.png")
+    (args.out / "critic_training.json").write_text(json.dumps(results, indent=2) + "\n")
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
