@@ -392,13 +392,38 @@ class Submission:
         shutil.rmtree(self.root, ignore_errors=True)
 
 
+def find_module_directory(directory: str) -> str:
+    """The directory that holds the student's modules: ``directory`` itself, or, when it holds none of them, the
+    one subdirectory (up to two levels down, e.g. an uploaded ``assignment/`` folder) that does."""
+    from . import QUESTION_MODULES
+
+    names = {m + ".py" for m in QUESTION_MODULES.values()}
+
+    def has_modules(d: str) -> bool:
+        try:
+            return bool(names & set(os.listdir(d)))
+        except OSError:
+            return False
+
+    if has_modules(directory):
+        return directory
+    found = []
+    for root, dirs, _files in os.walk(directory):
+        dirs[:] = sorted(d for d in dirs if not d.startswith((".", "__")))
+        if root != directory and has_modules(root):
+            found.append(root)
+        if root.count(os.sep) - directory.count(os.sep) >= 2:
+            dirs[:] = []
+    return found[0] if len(found) == 1 else directory
+
+
 def resolve_impl(impl: str, rootdir: str) -> tuple[str, str]:
     """Map ``--impl`` to ``(directory, label)``: a directory path, or the directory of an importable package
     (found without importing it, so a broken ``__init__`` cannot run in the grader)."""
     candidates = [impl, os.path.join(rootdir, impl)]
     for c in candidates:
         if os.path.isdir(c):
-            return os.path.abspath(c), impl
+            return find_module_directory(os.path.abspath(c)), impl
     import importlib.util
 
     try:

@@ -79,7 +79,7 @@ def _pairs(student, ds, batch, gamma, seed):
     return shown, arrs
 
 
-@pytest.mark.points(2)
+@pytest.mark.points(1)
 def test_q1_pairs_come_from_the_data(student):
     """Every positive (s_t, a_t) is a state-action pair of the dataset and the future lies later on its trajectory."""
     ds, P, pi = _uniform_data(4, 6, seed=3, size=4)
@@ -98,7 +98,7 @@ def test_q1_pairs_come_from_the_data(student):
                       hint="take the future from the same trajectory i, Delta >= 1 steps after t, never past the end")
 
 
-@pytest.mark.points(3)
+@pytest.mark.points(2)
 def test_q1_pairs_follow_occupancy(student):
     """With stationary data (uniform policy, uniform starts) futures given (s, a) follow the exact M[s, a]."""
     gamma, batch = 0.7, 200_000
@@ -133,6 +133,49 @@ def test_q1_pairs_follow_occupancy(student):
             hint="Delta >= 1 geometric; the future is states[i, t + Delta]; do not clip t + Delta at the last step "
             "(that piles mass on the final state): pick t so that t + Delta <= T",
         )
+
+
+class _Clock:
+    """Trajectories whose state is the time step: ``states[i, t] = t``, so a pair's future minus its state is its offset."""
+
+    def __init__(self, n: int, T: int, seed: int) -> None:
+        self.states = np.tile(np.arange(T + 1, dtype=np.int64), (n, 1))
+        self.actions = np.random.default_rng(seed).integers(0, 5, size=(n, T))
+        self.n_states, self.n_actions, self.goals = T + 1, 5, None
+
+
+@pytest.mark.points(2)
+def test_q1_pairs_offsets_and_anchors_on_a_clock(student):
+    """On clock trajectories (state = time) the offsets follow the geometric law given Delta <= T, and the anchor
+    t is uniform on 0..T - Delta: nothing piles up on the last state."""
+    n, T, gamma, batch = 50, 8, 0.8, 100_000
+    clock = _Clock(n, T, seed=15)
+    shown, (s, a, x) = _pairs(student, clock, batch, gamma, 16)
+    inputs = f"{n} trajectories of {T} steps whose state is the time step (states[i, t] = t)"
+    delta = x - s
+    if delta.min() < 1 or delta.max() > T:
+        raise fb.fail(shown, inputs=inputs, expected=f"offsets future - state in 1..{T}",
+                      got=f"offsets in {delta.min()}..{delta.max()}")
+    k = np.arange(1, T + 1)
+    want = (1 - gamma) * gamma ** (k - 1)
+    want /= want.sum()
+    got = np.bincount(delta, minlength=T + 1)[1:] / batch
+    se = np.sqrt(want * (1 - want) / batch)
+    bad = np.abs(got - want) > Z * se
+    if bad.any():
+        rows = "\n".join(f"  Pr(Delta={kk}): expected {w:.4f}, got {g:.4f}" for kk, w, g in zip(k[bad], want[bad], got[bad]))
+        raise fb.fail(shown, inputs=inputs, details="offsets (future - anchor) do not follow the geometric law "
+                      f"restricted to Delta <= T:\n{rows}",
+                      hint="clipping t + Delta at T puts extra mass on the last state; redraw Delta > T instead")
+    for kk in (1, 3):
+        anchors = s[delta == kk]
+        counts = np.bincount(anchors, minlength=T - kk + 1)[: T - kk + 1]
+        p = 1.0 / (T - kk + 1)
+        se_t = np.sqrt(p * (1 - p) / max(len(anchors), 1))
+        if np.any(np.abs(counts / max(len(anchors), 1) - p) > Z * se_t):
+            raise fb.fail(shown, inputs=inputs, expected=f"anchors t uniform on 0..{T - kk} for pairs with Delta = {kk}",
+                          got=f"anchor frequencies {np.round(counts / max(len(anchors), 1), 3).tolist()}",
+                          hint="draw t uniformly among the times that leave room for the offset: 0..T - Delta")
 
 
 @pytest.mark.points(1)
