@@ -81,7 +81,7 @@ def test_link_resolves(source: str, target: str) -> None:
     if not path.exists() and path == (ROOT / "assignment" / "README.md"):
         pytest.skip("the handout assignment/README.md is not written yet")
     assert path.exists(), f"lecture_notes/{source} links to {target!r}, but {path.relative_to(ROOT)} does not exist"
-    if anchor and path.suffix == ".md" and path.parent == NOTES_DIR:
+    if anchor and path.suffix == ".md":
         assert anchor in anchors_of(path), (
             f"lecture_notes/{source} links to {target!r}, but {path.name} has no heading or <a id> with anchor "
             f"{anchor!r}"
