@@ -74,3 +74,13 @@ def test_snippet_runs(filename: str, index: int, line: int, source: str) -> None
             f"{traceback.format_exc()}",
             pytrace=False,
         )
+
+
+def test_snippets_do_not_need_the_reference_solution() -> None:
+    """The student release ships the notes without ``solutions/``: every snippet must run on numpy and gridworlds."""
+    offenders = [
+        f"lecture_notes/{name} block {index} (line {line})"
+        for name, index, line, source in CASES
+        if re.search(r"^\s*(from|import)\s+(solutions|instructor)\b", source, re.MULTILINE)
+    ]
+    assert not offenders, f"these snippets import the reference solution or instructor tools: {offenders}"
