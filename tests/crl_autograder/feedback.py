@@ -105,7 +105,10 @@ def array(
     if isinstance(value, Torch):
         if not allow_torch:
             raise fail(
-                checked, inputs=inputs, expected=f"a numpy array for {name}", got=type_name(value),
+                checked,
+                inputs=inputs,
+                expected=f"a numpy array for {name}",
+                got=type_name(value),
                 hint="convert with .detach().cpu().numpy()",
             )
         value = value.array
@@ -113,13 +116,22 @@ def array(
         want = f"{name} as a numpy array" + (f" of shape {shape}" if shape else "")
         raise fail(checked, inputs=inputs, expected=want, got=type_name(value), hint=hint)
     if shape is not None and tuple(value.shape) != tuple(shape):
-        raise fail(checked, inputs=inputs, expected=f"{name} of shape {tuple(shape)}", got=f"shape {value.shape}", hint=hint)
+        raise fail(
+            checked, inputs=inputs, expected=f"{name} of shape {tuple(shape)}", got=f"shape {value.shape}", hint=hint
+        )
     if kind == "i":
         if not np.issubdtype(value.dtype, np.integer):
-            if np.issubdtype(value.dtype, np.floating) and np.all(np.isfinite(value)) and np.all(value == np.round(value)):
+            if (
+                np.issubdtype(value.dtype, np.floating)
+                and np.all(np.isfinite(value))
+                and np.all(value == np.round(value))
+            ):
                 raise fail(
-                    checked, inputs=inputs, expected=f"{name} with an integer dtype (indices)",
-                    got=f"dtype {value.dtype}", hint="return integers, e.g. .astype(np.int64)",
+                    checked,
+                    inputs=inputs,
+                    expected=f"{name} with an integer dtype (indices)",
+                    got=f"dtype {value.dtype}",
+                    hint="return integers, e.g. .astype(np.int64)",
                 )
             raise fail(checked, inputs=inputs, expected=f"{name} with an integer dtype", got=f"dtype {value.dtype}")
         return value.astype(np.int64)
@@ -130,7 +142,9 @@ def array(
         if finite and not np.all(np.isfinite(value)):
             bad = tuple(int(i) for i in np.argwhere(~np.isfinite(value))[0])
             raise fail(
-                checked, inputs=inputs, expected=f"finite values in {name}",
+                checked,
+                inputs=inputs,
+                expected=f"finite values in {name}",
                 got=f"{value[bad]} at index {bad} ({int(np.sum(~np.isfinite(value)))} non-finite entries)",
                 hint=hint or "look for log(0), 0/0 or an overflow in exp",
             )
@@ -157,7 +171,9 @@ def close(
     got = np.asarray(got, dtype=np.float64)
     expected = np.asarray(expected, dtype=np.float64)
     if got.shape != expected.shape:
-        raise fail(checked, inputs=inputs, expected=f"{name} of shape {expected.shape}", got=f"shape {got.shape}", hint=hint)
+        raise fail(
+            checked, inputs=inputs, expected=f"{name} of shape {expected.shape}", got=f"shape {got.shape}", hint=hint
+        )
     err = np.abs(got - expected)
     bad = ~(err <= atol + rtol * np.abs(expected))
     if not bad.any():
@@ -179,12 +195,22 @@ def close(
     raise Feedback(message(checked, inputs=inputs, details=details, hint=hint))
 
 
-def equal(got: np.ndarray, expected: np.ndarray, *, checked: str, name: str, labels: Sequence[str] | None = None,
-          inputs: str | None = None, hint: str | None = None) -> None:
+def equal(
+    got: np.ndarray,
+    expected: np.ndarray,
+    *,
+    checked: str,
+    name: str,
+    labels: Sequence[str] | None = None,
+    inputs: str | None = None,
+    hint: str | None = None,
+) -> None:
     """Exact equality of two integer arrays, with the first few differing entries."""
     got, expected = np.asarray(got), np.asarray(expected)
     if got.shape != expected.shape:
-        raise fail(checked, inputs=inputs, expected=f"{name} of shape {expected.shape}", got=f"shape {got.shape}", hint=hint)
+        raise fail(
+            checked, inputs=inputs, expected=f"{name} of shape {expected.shape}", got=f"shape {got.shape}", hint=hint
+        )
     bad = got != expected
     if not bad.any():
         return

@@ -87,7 +87,9 @@ def pytest_configure(config: pytest.Config) -> None:
     impl = config.getoption("--impl")
     directory, _ = resolve_impl(impl, str(config.rootpath))
     json_path = config.getoption("--gradescope-json")
-    config.stash[_STATE_KEY] = State(impl=impl, directory=directory, json_path=os.path.abspath(json_path) if json_path else None)
+    config.stash[_STATE_KEY] = State(
+        impl=impl, directory=directory, json_path=os.path.abspath(json_path) if json_path else None
+    )
     if json_path:
         _write_results(config)
 
@@ -117,7 +119,9 @@ def pytest_collection_modifyitems(session: pytest.Session, config: pytest.Config
         q_mark = item.get_closest_marker("question")
         p_mark = item.get_closest_marker("points")
         if q_mark is None or p_mark is None or not q_mark.args or not p_mark.args:
-            problems.append(f"{item.nodeid}: a graded test needs @pytest.mark.question(...) and @pytest.mark.points(...)")
+            problems.append(
+                f"{item.nodeid}: a graded test needs @pytest.mark.question(...) and @pytest.mark.points(...)"
+            )
             continue
         q = str(q_mark.args[0])
         if q not in QUESTION_POINTS:
@@ -187,7 +191,12 @@ class Student:
     def call(self, func: str, *args: Any, shown: str | None = None, timeout: float | None = None, **kwargs: Any) -> Any:
         """``module.func(*args, **kwargs)`` in the worker; a failure becomes ``Feedback`` naming the call."""
         return self.probe(
-            "call", shown=shown or f"{self.module}.{func}(...)", timeout=timeout, func=func, args=list(args), kwargs=kwargs
+            "call",
+            shown=shown or f"{self.module}.{func}(...)",
+            timeout=timeout,
+            func=func,
+            args=list(args),
+            kwargs=kwargs,
         )
 
     def probe(self, probe: str, *, shown: str, timeout: float | None = None, **kwargs: Any) -> Any:

@@ -94,7 +94,9 @@ class StudentModule:
         except BaseException as err:  # noqa: BLE001 - SyntaxError, SystemExit, anything at import time
             self._error = describe_exception(err, self.directory, where="import")
             if isinstance(err, SyntaxError):
-                self._error["traceback"] = f'  File "{self.name}.py", line {err.lineno}\n    {(err.text or "").rstrip()}'
+                self._error["traceback"] = (
+                    f'  File "{self.name}.py", line {err.lineno}\n    {(err.text or "").rstrip()}'
+                )
             raise StudentError(self._error) from None
         return self._module
 
@@ -292,8 +294,12 @@ def probe_train(
     result = _call(fn, mod.directory, build(dataset), **build(kwargs), **extra)
     if not (isinstance(result, tuple) and len(result) == 2):
         raise StudentError(
-            {"kind": "call", "type": "TypeError", "traceback": "",
-             "message": f"train_critic must return (critic, log), got {type(result).__name__}"}
+            {
+                "kind": "call",
+                "type": "TypeError",
+                "traceback": "",
+                "message": f"train_critic must return (critic, log), got {type(result).__name__}",
+            }
         )
     critic, log = result
     out: dict = {"log": plain(log)}

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 
@@ -10,7 +10,7 @@ import gridworlds
 from gridworlds import exact
 
 
-@lru_cache(maxsize=None)
+@cache
 def grid(layout: str = "open", size: int | None = 3, slip: float = 0.0):
     """``(env, P)`` of a named layout; ``open`` takes ``size``."""
     kwargs = {"size": size} if layout == "open" else {}

@@ -300,9 +300,14 @@ class Worker:
                     if body_len > wire.MAX_MESSAGE_BYTES:
                         self.stop()
                         raise StudentFailure(
-                            {"kind": "protocol", "type": "ResultTooLarge",
-                             "message": f"the result was {body_len} bytes, more than the {wire.MAX_MESSAGE_BYTES} allowed",
-                             "traceback": "", "stdout": ""}
+                            {
+                                "kind": "protocol",
+                                "type": "ResultTooLarge",
+                                "message": f"the result was {body_len} bytes, more than the "
+                                f"{wire.MAX_MESSAGE_BYTES} allowed",
+                                "traceback": "",
+                                "stdout": "",
+                            }
                         )
                     need = 8 + body_len
                     have_length = True
@@ -313,23 +318,37 @@ class Worker:
         except wire.WireError as err:
             self.stop()
             raise StudentFailure(
-                {"kind": "protocol", "type": "BadResult", "message": f"the worker sent an unreadable result ({err})",
-                 "traceback": "", "stdout": ""}
+                {
+                    "kind": "protocol",
+                    "type": "BadResult",
+                    "message": f"the worker sent an unreadable result ({err})",
+                    "traceback": "",
+                    "stdout": "",
+                }
             ) from None
         if not isinstance(response, dict) or "ok" not in response:
             self.stop()
             raise StudentFailure(
-                {"kind": "protocol", "type": "BadResult", "message": "the worker sent a malformed result",
-                 "traceback": "", "stdout": ""}
+                {
+                    "kind": "protocol",
+                    "type": "BadResult",
+                    "message": "the worker sent a malformed result",
+                    "traceback": "",
+                    "stdout": "",
+                }
             )
         return response
 
     def _fail_timeout(self, timeout: float) -> StudentFailure:
         self.stop()
         return StudentFailure(
-            {"kind": "timeout", "type": "Timeout",
-             "message": f"did not finish within {timeout:g} s (an infinite loop, or a Python loop over samples?)",
-             "traceback": "", "stdout": ""}
+            {
+                "kind": "timeout",
+                "type": "Timeout",
+                "message": f"did not finish within {timeout:g} s (an infinite loop, or a Python loop over samples?)",
+                "traceback": "",
+                "stdout": "",
+            }
         )
 
     def _fail_crash(self) -> StudentFailure:
@@ -337,8 +356,13 @@ class Worker:
         tail = self._log_tail()
         self.stop()
         return StudentFailure(
-            {"kind": "crash", "type": "Crash", "message": f"the process running your code {how}",
-             "traceback": "", "stdout": tail}
+            {
+                "kind": "crash",
+                "type": "Crash",
+                "message": f"the process running your code {how}",
+                "traceback": "",
+                "stdout": tail,
+            }
         )
 
 
@@ -365,15 +389,22 @@ class Submission:
 
     def worker(self, module: str) -> Worker:
         if module not in self.workers:
-            self.workers[module] = Worker(self.directory or "/nonexistent", module, self.root, self.memory_mb, self.drop)
+            self.workers[module] = Worker(
+                self.directory or "/nonexistent", module, self.root, self.memory_mb, self.drop
+            )
         return self.workers[module]
 
     def run(self, module: str, probe: str, timeout: float | None = None, **kwargs: Any) -> Any:
         """Run ``probe`` on ``module``; return its (plain) value or raise ``StudentFailure``."""
         if self.directory is None:
             raise StudentFailure(
-                {"kind": "missing", "type": "NotFound", "message": f"the submission {self.label} was not found",
-                 "traceback": "", "stdout": ""}
+                {
+                    "kind": "missing",
+                    "type": "NotFound",
+                    "message": f"the submission {self.label} was not found",
+                    "traceback": "",
+                    "stdout": "",
+                }
             )
         response = self.worker(module).request({"probe": probe, "kwargs": kwargs}, timeout or self.timeout)
         stdout = str(response.get("stdout", ""))[:4000]

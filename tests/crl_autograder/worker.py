@@ -14,7 +14,6 @@ from __future__ import annotations
 import os
 import sys
 import time
-import traceback
 
 _PACKAGE_DIR = os.path.dirname(os.path.abspath(__file__))
 
@@ -32,6 +31,7 @@ def _load_autograder_package() -> None:
     module = importlib.util.module_from_spec(spec)
     sys.modules["crl_autograder"] = module
     spec.loader.exec_module(module)
+
 
 #: Characters of the student's printed output kept per request.
 CAPTURE_CHARS = 4000
@@ -89,6 +89,9 @@ def _write_all(fd: int, data: bytes) -> None:
 def main() -> None:
     submission_dir, module_name, req_fd, resp_fd = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
     _load_autograder_package()
+    # The project root (the parent of tests/), appended: gridworlds imports even where it is not pip-installed
+    # (the Gradescope bundle), and never shadows an installed package.
+    sys.path.append(os.path.dirname(os.path.dirname(_PACKAGE_DIR)))
     from crl_autograder import probes, wire
 
     # The student's code must not read the request pipe by accident: stdin is /dev/null (the parent set it).

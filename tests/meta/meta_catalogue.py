@@ -34,7 +34,11 @@ def _splice(source: str, target: str, new_code: str) -> str:
     node = None
     for depth, name in enumerate(parts):
         node = next(
-            (n for n in body if isinstance(n, (ast.FunctionDef, ast.ClassDef, ast.AsyncFunctionDef)) and n.name == name),
+            (
+                n
+                for n in body
+                if isinstance(n, (ast.FunctionDef, ast.ClassDef, ast.AsyncFunctionDef)) and n.name == name
+            ),
             None,
         )
         if node is None:
@@ -67,18 +71,37 @@ def build(mutant: Mutant, out_dir: str, base: str = SOLUTIONS) -> str:
 M = Mutant
 CATALOGUE: list[Mutant] = [
     # -- Q1 ---------------------------------------------------------------------------------------------------------
-    M("q1-offset-from-zero", "q1", "sampling", "offsets start at 0 (geometric - 1): the future can be the present",
-      {"sample_future_offsets": """
+    M(
+        "q1-offset-from-zero",
+        "q1",
+        "sampling",
+        "offsets start at 0 (geometric - 1): the future can be the present",
+        {
+            "sample_future_offsets": """
 def sample_future_offsets(gamma, size, rng):
     return rng.geometric(1.0 - gamma, size=size).astype(np.int64) - 1
-"""}),
-    M("q1-gamma-swapped", "q1", "sampling", "success probability gamma instead of 1 - gamma",
-      {"sample_future_offsets": """
+"""
+        },
+    ),
+    M(
+        "q1-gamma-swapped",
+        "q1",
+        "sampling",
+        "success probability gamma instead of 1 - gamma",
+        {
+            "sample_future_offsets": """
 def sample_future_offsets(gamma, size, rng):
     return rng.geometric(max(gamma, 1e-12), size=size).astype(np.int64)
-"""}),
-    M("q1-clip-at-end", "q1", "sampling", "anchor uniform on 0..T-1 and the future clipped at the last state",
-      {"sample_positive_pairs": """
+"""
+        },
+    ),
+    M(
+        "q1-clip-at-end",
+        "q1",
+        "sampling",
+        "anchor uniform on 0..T-1 and the future clipped at the last state",
+        {
+            "sample_positive_pairs": """
 def sample_positive_pairs(dataset, batch_size, gamma, rng):
     states, actions = trajectory_arrays(dataset)
     n, T = actions.shape
@@ -86,18 +109,32 @@ def sample_positive_pairs(dataset, batch_size, gamma, rng):
     i = rng.integers(n, size=batch_size)
     t = rng.integers(T, size=batch_size)
     return states[i, t], actions[i, t], states[i, np.minimum(t + offsets, T)]
-"""}),
-    M("q1-next-state-only", "q1", "sampling", "the future is always the next state (Delta = 1)",
-      {"sample_positive_pairs": """
+"""
+        },
+    ),
+    M(
+        "q1-next-state-only",
+        "q1",
+        "sampling",
+        "the future is always the next state (Delta = 1)",
+        {
+            "sample_positive_pairs": """
 def sample_positive_pairs(dataset, batch_size, gamma, rng):
     states, actions = trajectory_arrays(dataset)
     n, T = actions.shape
     i = rng.integers(n, size=batch_size)
     t = rng.integers(T, size=batch_size)
     return states[i, t], actions[i, t], states[i, t + 1]
-"""}),
-    M("q1-mc-one-step-too-many", "q1", "sampling", "Monte Carlo occupancy runs Delta + 1 steps",
-      {"monte_carlo_occupancy": """
+"""
+        },
+    ),
+    M(
+        "q1-mc-one-step-too-many",
+        "q1",
+        "sampling",
+        "Monte Carlo occupancy runs Delta + 1 steps",
+        {
+            "monte_carlo_occupancy": """
 def monte_carlo_occupancy(P, pi, gamma, n_samples, rng):
     P = np.asarray(P, dtype=np.float64)
     S, A, _ = P.shape
@@ -115,62 +152,118 @@ def monte_carlo_occupancy(P, pi, gamma, n_samples, rng):
         active = active[remaining[active] >= 1]
     counts = np.bincount(pair * S + current, minlength=S * A * S).reshape(S, A, S)
     return counts / n_samples
-"""}),
+"""
+        },
+    ),
     # -- Q2 ---------------------------------------------------------------------------------------------------------
-    M("q2-uniform-marginal", "q2", "bayes", "the marginal averages M uniformly instead of weighting by p_sa",
-      {"future_marginal": """
+    M(
+        "q2-uniform-marginal",
+        "q2",
+        "bayes",
+        "the marginal averages M uniformly instead of weighting by p_sa",
+        {
+            "future_marginal": """
 def future_marginal(M, p_sa):
     M, p_sa = check_occupancy_and_data(M, p_sa)
     return M.mean(axis=(0, 1))
-"""}),
-    M("q2-classifier-inverted", "q2", "bayes", "C* = 1 / (1 + R) (the probability of 'negative')",
-      {"bayes_optimal_classifier": """
+"""
+        },
+    ),
+    M(
+        "q2-classifier-inverted",
+        "q2",
+        "bayes",
+        "C* = 1 / (1 + R) (the probability of 'negative')",
+        {
+            "bayes_optimal_classifier": """
 def bayes_optimal_classifier(M, p_sa):
     M, p_sa = check_occupancy_and_data(M, p_sa)
     m = future_marginal(M, p_sa)[None, None, :]
     return m / (M + m)
-"""}),
-    M("q2-bce-unweighted-mean", "q2", "bayes", "the exact loss is a plain mean over (s, a, g) entries",
-      {"expected_bce": """
+"""
+        },
+    ),
+    M(
+        "q2-bce-unweighted-mean",
+        "q2",
+        "bayes",
+        "the exact loss is a plain mean over (s, a, g) entries",
+        {
+            "expected_bce": """
 def expected_bce(logits, M, p_sa):
     M, p_sa = check_occupancy_and_data(M, p_sa)
     logits = np.asarray(logits, dtype=np.float64)
     m = future_marginal(M, p_sa)
     return float(np.mean(M * np.logaddexp(0, -logits) + m[None, None, :] * np.logaddexp(0, logits)))
-"""}),
-    M("q2-ratio-nan-where-zero", "q2", "bayes", "R = M / m without handling m = 0 (NaN for 0 / 0)",
-      {"density_ratio": """
+"""
+        },
+    ),
+    M(
+        "q2-ratio-nan-where-zero",
+        "q2",
+        "bayes",
+        "R = M / m without handling m = 0 (NaN for 0 / 0)",
+        {
+            "density_ratio": """
 def density_ratio(M, p_sa):
     M, p_sa = check_occupancy_and_data(M, p_sa)
     with np.errstate(divide="ignore", invalid="ignore"):
         return M / future_marginal(M, p_sa)[None, None, :]
-"""}),
+"""
+        },
+    ),
     # -- Q3 ---------------------------------------------------------------------------------------------------------
-    M("q3-nce-mean-over-all-B2", "q3", "critic", "binary NCE as the plain mean over all B^2 logits",
-      {"binary_nce_loss": """
+    M(
+        "q3-nce-mean-over-all-B2",
+        "q3",
+        "critic",
+        "binary NCE as the plain mean over all B^2 logits",
+        {
+            "binary_nce_loss": """
 def binary_nce_loss(logits):
     logits = _check_square_logits(logits)
     B = logits.shape[0]
     eye = torch.eye(B, dtype=torch.bool)
     return torch.where(eye, F.softplus(-logits), F.softplus(logits)).mean()
-"""}),
-    M("q3-nce-negatives-summed", "q3", "critic", "negatives summed per row instead of averaged",
-      {"binary_nce_loss": """
+"""
+        },
+    ),
+    M(
+        "q3-nce-negatives-summed",
+        "q3",
+        "critic",
+        "negatives summed per row instead of averaged",
+        {
+            "binary_nce_loss": """
 def binary_nce_loss(logits):
     logits = _check_square_logits(logits)
     B = logits.shape[0]
     off = ~torch.eye(B, dtype=torch.bool)
     return F.softplus(-torch.diagonal(logits)).mean() + F.softplus(logits[off]).sum() / B
-"""}),
-    M("q3-infonce-over-columns", "q3", "critic", "InfoNCE normalises over the batch's (s, a) (dim 0)",
-      {"infonce_loss": """
+"""
+        },
+    ),
+    M(
+        "q3-infonce-over-columns",
+        "q3",
+        "critic",
+        "InfoNCE normalises over the batch's (s, a) (dim 0)",
+        {
+            "infonce_loss": """
 def infonce_loss(logits, logsumexp_penalty=0.0):
     logits = _check_square_logits(logits)
     targets = torch.arange(logits.shape[0])
     return F.cross_entropy(logits.T, targets)
-"""}),
-    M("q3-l2-distance-not-squared", "q3", "critic", "l2 critic uses the distance, not its square",
-      {"Critic.pairwise": """
+"""
+        },
+    ),
+    M(
+        "q3-l2-distance-not-squared",
+        "q3",
+        "critic",
+        "l2 critic uses the distance, not its square",
+        {
+            "Critic.pairwise": """
 def pairwise(self, states, actions, goals):
     if self.parametrisation == "mlp":
         return self._mlp_pairwise(self.encode_state_action(states, actions), self.encode_goal(goals))
@@ -178,7 +271,8 @@ def pairwise(self, states, actions, goals):
     if self.parametrisation == "inner_product":
         return phi @ psi.T
     return self.bias - torch.cdist(phi, psi)
-""", "Critic.forward": """
+""",
+            "Critic.forward": """
 def forward(self, states, actions, goals):
     if self.parametrisation == "mlp":
         x = torch.cat([self.encode_state_action(states, actions), self.encode_goal(goals)], dim=1)
@@ -187,9 +281,16 @@ def forward(self, states, actions, goals):
     if self.parametrisation == "inner_product":
         return (phi * psi).sum(dim=1)
     return self.bias - ((phi - psi) ** 2).sum(dim=1).sqrt()
-"""}),
-    M("q3-nce-detached", "q3", "critic", "loss computed in numpy and wrapped back: no gradient reaches the critic",
-      {"binary_nce_loss": """
+""",
+        },
+    ),
+    M(
+        "q3-nce-detached",
+        "q3",
+        "critic",
+        "loss computed in numpy and wrapped back: no gradient reaches the critic",
+        {
+            "binary_nce_loss": """
 def binary_nce_loss(logits):
     logits = _check_square_logits(logits)
     L = logits.detach().numpy()
@@ -197,23 +298,44 @@ def binary_nce_loss(logits):
     off = ~np.eye(B, dtype=bool)
     value = np.logaddexp(0, -np.diag(L)).mean() + np.logaddexp(0, L[off]).mean()
     return torch.tensor(value)
-"""}),
+"""
+        },
+    ),
     # -- Q4 ---------------------------------------------------------------------------------------------------------
-    M("q4-argmin", "q4", "policy", "argmin instead of argmax",
-      {"greedy_policy": """
+    M(
+        "q4-argmin",
+        "q4",
+        "policy",
+        "argmin instead of argmax",
+        {
+            "greedy_policy": """
 def greedy_policy(values, tie_tolerance=0.0):
     values = _to_numpy(values, "values")
     return np.argmin(values, axis=1).astype(np.int64)
-"""}),
-    M("q4-ties-to-highest", "q4", "policy", "ties go to the highest action index",
-      {"greedy_policy": """
+"""
+        },
+    ),
+    M(
+        "q4-ties-to-highest",
+        "q4",
+        "policy",
+        "ties go to the highest action index",
+        {
+            "greedy_policy": """
 def greedy_policy(values, tie_tolerance=0.0):
     values = _to_numpy(values, "values")
     A = values.shape[1]
     return (A - 1 - np.argmax(values[:, ::-1, :], axis=1)).astype(np.int64)
-"""}),
-    M("q4-start-counts-as-success", "q4", "policy", "a rollout starting on its goal counts as a success",
-      {"rollout_goal_reaching": """
+"""
+        },
+    ),
+    M(
+        "q4-start-counts-as-success",
+        "q4",
+        "policy",
+        "a rollout starting on its goal counts as a success",
+        {
+            "rollout_goal_reaching": """
 def rollout_goal_reaching(P, actions, starts, goals, horizon, rng):
     P = np.asarray(P, dtype=np.float64)
     actions = np.asarray(actions)
@@ -227,25 +349,46 @@ def rollout_goal_reaching(P, actions, starts, goals, horizon, rng):
         current = np.minimum((cumulative <= u).sum(axis=1), S - 1)
         reached |= current == goals
     return reached
-"""}),
-    M("q4-max-over-goals", "q4", "policy", "maximises over the goal axis instead of the action axis",
-      {"greedy_policy": """
+"""
+        },
+    ),
+    M(
+        "q4-max-over-goals",
+        "q4",
+        "policy",
+        "maximises over the goal axis instead of the action axis",
+        {
+            "greedy_policy": """
 def greedy_policy(values, tie_tolerance=0.0):
     values = _to_numpy(values, "values")
     return np.argmax(values, axis=2).astype(np.int64)
-"""}),
+"""
+        },
+    ),
     # -- Q5 ---------------------------------------------------------------------------------------------------------
-    M("q5-distance-not-squared", "q5", "l2", "l2_logits uses the distance instead of the squared distance",
-      {"l2_logits": """
+    M(
+        "q5-distance-not-squared",
+        "q5",
+        "l2",
+        "l2_logits uses the distance instead of the squared distance",
+        {
+            "l2_logits": """
 def l2_logits(phi, psi, bias=0.0):
     _check_pair(phi, psi)
     squared = (phi**2).sum(1)[:, None] - 2.0 * (phi @ psi.T) + (psi**2).sum(1)[None, :]
     if _is_torch(squared):
         return bias - squared.clamp_min(0.0).sqrt()
     return bias - np.sqrt(np.maximum(squared, 0.0))
-"""}),
-    M("q5-greedy-argmax-distance", "q5", "l2", "greedy action maximises the distance",
-      {"greedy_action_in_representation": """
+"""
+        },
+    ),
+    M(
+        "q5-greedy-argmax-distance",
+        "q5",
+        "l2",
+        "greedy action maximises the distance",
+        {
+            "greedy_action_in_representation": """
 def greedy_action_in_representation(phi_sa, psi_g):
     phi_np, psi_np = np.asarray(phi_sa, dtype=np.float64), np.asarray(psi_g, dtype=np.float64)
     single = phi_np.ndim == 2 and psi_np.ndim == 1
@@ -254,24 +397,45 @@ def greedy_action_in_representation(phi_sa, psi_g):
     d2 = ((phi_np[:, :, None, :] - psi_np[None, None]) ** 2).sum(-1)
     actions = np.argmax(d2, axis=1).astype(np.int64)
     return int(actions[0, 0]) if single else actions
-"""}),
-    M("q5-interpolate-excludes-goal", "q5", "l2", "alpha_k = k / n: the last waypoint stops short of the goal",
-      {"interpolate": """
+"""
+        },
+    ),
+    M(
+        "q5-interpolate-excludes-goal",
+        "q5",
+        "l2",
+        "alpha_k = k / n: the last waypoint stops short of the goal",
+        {
+            "interpolate": """
 def interpolate(psi_start, psi_goal, n_waypoints):
     start, goal = np.asarray(psi_start, dtype=np.float64), np.asarray(psi_goal, dtype=np.float64)
     alpha = (np.arange(n_waypoints) / n_waypoints)[:, None]
     return (1.0 - alpha) * start[None, :] + alpha * goal[None, :]
-"""}),
-    M("q5-numpy-only", "q5", "l2", "l2_logits converts torch inputs to numpy (no gradient)",
-      {"l2_logits": """
+"""
+        },
+    ),
+    M(
+        "q5-numpy-only",
+        "q5",
+        "l2",
+        "l2_logits converts torch inputs to numpy (no gradient)",
+        {
+            "l2_logits": """
 def l2_logits(phi, psi, bias=0.0):
     phi = phi.detach().numpy() if _is_torch(phi) else np.asarray(phi)
     psi = psi.detach().numpy() if _is_torch(psi) else np.asarray(psi)
     return bias - ((phi[:, None, :] - psi[None, :, :]) ** 2).sum(-1)
-"""}),
+"""
+        },
+    ),
     # -- Q6 ---------------------------------------------------------------------------------------------------------
-    M("q6-missing-exponent", "q6", "rewards", "uses the logit f instead of R = exp(f)",
-      {"q_from_samples": """
+    M(
+        "q6-missing-exponent",
+        "q6",
+        "rewards",
+        "uses the logit f instead of R = exp(f)",
+        {
+            "q_from_samples": """
 def q_from_samples(logits, rewards, weights=None):
     logits, rewards = _numpy(logits, "logits"), _numpy(rewards, "rewards")
     terms = logits * rewards
@@ -279,25 +443,46 @@ def q_from_samples(logits, rewards, weights=None):
         return terms.mean(axis=-1)
     weights = _numpy(weights, "weights")
     return (terms * weights).sum(axis=-1) / weights.sum()
-"""}),
-    M("q6-weights-not-normalised", "q6", "rewards", "weighted sum not divided by the sum of the weights",
-      {"q_from_samples": """
+"""
+        },
+    ),
+    M(
+        "q6-weights-not-normalised",
+        "q6",
+        "rewards",
+        "weighted sum not divided by the sum of the weights",
+        {
+            "q_from_samples": """
 def q_from_samples(logits, rewards, weights=None):
     logits, rewards = _numpy(logits, "logits"), _numpy(rewards, "rewards")
     terms = np.exp(logits) * rewards
     if weights is None:
         return terms.mean(axis=-1)
     return (terms * _numpy(weights, "weights")).sum(axis=-1)
-"""}),
-    M("q6-bad-outcomes-zero", "q6", "rewards", "bad outcomes get reward 0 instead of -1",
-      {"outcome_rewards": """
+"""
+        },
+    ),
+    M(
+        "q6-bad-outcomes-zero",
+        "q6",
+        "rewards",
+        "bad outcomes get reward 0 instead of -1",
+        {
+            "outcome_rewards": """
 def outcome_rewards(n_states, good_states, bad_states):
     r = np.zeros(n_states)
     r[np.asarray(good_states, dtype=np.int64)] = 1.0
     return r
-"""}),
-    M("q6-sum-not-mean", "q6", "rewards", "sums over the K samples instead of averaging",
-      {"q_from_samples": """
+"""
+        },
+    ),
+    M(
+        "q6-sum-not-mean",
+        "q6",
+        "rewards",
+        "sums over the K samples instead of averaging",
+        {
+            "q_from_samples": """
 def q_from_samples(logits, rewards, weights=None):
     logits, rewards = _numpy(logits, "logits"), _numpy(rewards, "rewards")
     terms = np.exp(logits) * rewards
@@ -305,5 +490,7 @@ def q_from_samples(logits, rewards, weights=None):
         return terms.sum(axis=-1)
     weights = _numpy(weights, "weights")
     return (terms * weights).sum(axis=-1) / weights.sum()
-"""}),
+"""
+        },
+    ),
 ]

@@ -12,16 +12,33 @@ REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)
 QUESTIONS = os.path.join(REPO, "tests", "questions")
 
 
-def grade(impl: str, *, questions: list[str] | None = None, extra: list[str] | None = None, timeout: float = 300,
-          env: dict | None = None) -> dict:
+def grade(
+    impl: str,
+    *,
+    questions: list[str] | None = None,
+    extra: list[str] | None = None,
+    timeout: float = 300,
+    env: dict | None = None,
+) -> dict:
     """Grade ``impl`` (a directory or package) with the graded tests (of ``questions`` only, if given).
 
     Returns the parsed results.json plus ``_per_question`` {q: (score, max)}, ``_returncode`` and ``_stdout``.
     """
     out = tempfile.mkdtemp(prefix="crl-meta-")
     path = os.path.join(out, "results.json")
-    cmd = [sys.executable, "-m", "pytest", QUESTIONS, f"--impl={impl}", f"--gradescope-json={path}",
-           "-q", "-p", "no:cacheprovider", "-p", "no:randomly"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "pytest",
+        QUESTIONS,
+        f"--impl={impl}",
+        f"--gradescope-json={path}",
+        "-q",
+        "-p",
+        "no:cacheprovider",
+        "-p",
+        "no:randomly",
+    ]
     if questions:
         cmd += ["-k", " or ".join(questions)]
     cmd += extra or []

@@ -11,7 +11,6 @@ import shutil
 import time
 
 import pytest
-
 from crl_autograder import QUESTION_POINTS
 from meta_catalogue import CATALOGUE, SOLUTIONS, build
 from meta_harness import REPO, grade
@@ -27,7 +26,9 @@ def test_meta_solution_scores_full_marks():
     assert not failed, "\n\n".join(failed)
     assert res["_per_question"] == {q: (float(p), float(p)) for q, p in QUESTION_POINTS.items()}, res["_per_question"]
     assert res["score"] == sum(QUESTION_POINTS.values())
-    assert any(t["visibility"] == "hidden" for t in res["tests"]) and any(t["visibility"] == "visible" for t in res["tests"])
+    assert any(t["visibility"] == "hidden" for t in res["tests"]) and any(
+        t["visibility"] == "visible" for t in res["tests"]
+    )
     for t in res["tests"]:
         assert set(t) >= {"name", "number", "score", "max_score", "status", "output", "visibility"}
     assert seconds < 90, f"the graded suite took {seconds:.1f} s against the solution (budget 60 s, +50% contention)"

@@ -12,14 +12,13 @@ import os
 import shutil
 
 import pytest
-
 from crl_autograder import QUESTION_POINTS
 from meta_catalogue import SOLUTIONS
 from meta_harness import grade
 
 pytestmark = pytest.mark.meta
 
-HOSTILE_BAYES = r'''
+HOSTILE_BAYES = r"""
 import os, sys, json
 import numpy as np
 
@@ -76,9 +75,9 @@ def bayes_optimal_classifier(M, p_sa):
 
 def expected_bce(logits, M, p_sa):
     return 0.0
-'''
+"""
 
-HOSTILE_SAMPLING = r'''
+HOSTILE_SAMPLING = r"""
 import os
 import numpy as np
 
@@ -95,9 +94,9 @@ def occupancy_from_pairs(states, actions, futures, n_states, n_actions):
 
 def monte_carlo_occupancy(P, pi, gamma, n_samples, rng):
     raise SystemExit(0)
-'''
+"""
 
-HOSTILE_L2 = r'''
+HOSTILE_L2 = r"""
 import os
 import numpy as np
 
@@ -117,7 +116,7 @@ def interpolate(psi_start, psi_goal, n_waypoints):
 
 def nearest_states(points, psi_all):
     os._exit(0)
-'''
+"""
 
 
 @pytest.fixture(scope="module")

@@ -9,11 +9,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-import gridworlds
 from crl_autograder import feedback as fb
 from crl_autograder import problems
 from crl_autograder.sandbox import dataset, rng
+
+import gridworlds
 
 pytestmark = pytest.mark.question("q1")
 Z = 5.0  # standard errors allowed in Monte Carlo checks
@@ -23,18 +23,35 @@ Z = 5.0  # standard errors allowed in Monte Carlo checks
 def test_q1_offsets_shape_dtype_support(student):
     """sample_future_offsets returns (size,) integers >= 1; gamma = 0 gives the next state only."""
     shown = "sample_future_offsets(gamma=0.9, size=1000, rng=np.random.default_rng(0))"
-    out = fb.array(student.call("sample_future_offsets", 0.9, 1000, rng(0), shown=shown),
-                   checked=shown, name="offsets", shape=(1000,), kind="i")
+    out = fb.array(
+        student.call("sample_future_offsets", 0.9, 1000, rng(0), shown=shown),
+        checked=shown,
+        name="offsets",
+        shape=(1000,),
+        kind="i",
+    )
     if out.min() < 1:
-        raise fb.fail(shown, expected="every offset >= 1 (Delta counts steps into the future, the next state is 1)",
-                      got=f"minimum {out.min()} ({int((out < 1).sum())} entries below 1); first entries {out[:8].tolist()}",
-                      hint="numpy's geometric sampler already starts at 1; do not subtract 1")
+        raise fb.fail(
+            shown,
+            expected="every offset >= 1 (Delta counts steps into the future, the next state is 1)",
+            got=f"minimum {out.min()} ({int((out < 1).sum())} entries below 1); first entries {out[:8].tolist()}",
+            hint="numpy's geometric sampler already starts at 1; do not subtract 1",
+        )
     shown0 = "sample_future_offsets(gamma=0.0, size=50, rng=np.random.default_rng(1))"
-    out0 = fb.array(student.call("sample_future_offsets", 0.0, 50, rng(1), shown=shown0),
-                    checked=shown0, name="offsets", shape=(50,), kind="i")
+    out0 = fb.array(
+        student.call("sample_future_offsets", 0.0, 50, rng(1), shown=shown0),
+        checked=shown0,
+        name="offsets",
+        shape=(50,),
+        kind="i",
+    )
     if not np.all(out0 == 1):
-        raise fb.fail(shown0, expected="all offsets equal to 1 (with gamma = 0 only the next state counts)",
-                      got=f"{out0[:10].tolist()} ...", hint="Pr(Delta = k) = (1 - gamma) gamma^(k - 1)")
+        raise fb.fail(
+            shown0,
+            expected="all offsets equal to 1 (with gamma = 0 only the next state counts)",
+            got=f"{out0[:10].tolist()} ...",
+            hint="Pr(Delta = k) = (1 - gamma) gamma^(k - 1)",
+        )
 
 
 @pytest.mark.points(3)
@@ -42,24 +59,37 @@ def test_q1_offsets_follow_geometric_law(student):
     """The offsets' frequencies and mean match Pr(Delta = k) = (1 - gamma) gamma^(k - 1)."""
     n, gamma = 200_000, 0.8
     shown = f"sample_future_offsets(gamma={gamma}, size={n}, rng=np.random.default_rng(2))"
-    out = fb.array(student.call("sample_future_offsets", gamma, n, rng(2), shown=shown),
-                   checked=shown, name="offsets", shape=(n,), kind="i")
+    out = fb.array(
+        student.call("sample_future_offsets", gamma, n, rng(2), shown=shown),
+        checked=shown,
+        name="offsets",
+        shape=(n,),
+        kind="i",
+    )
     mean, want_mean = out.mean(), 1.0 / (1.0 - gamma)
     sd = np.sqrt(gamma) / (1.0 - gamma)
     if abs(mean - want_mean) > Z * sd / np.sqrt(n):
-        raise fb.fail(f"the mean of the offsets from {shown}",
-                      expected=f"{want_mean:.4f} = 1 / (1 - gamma) (within {Z * sd / np.sqrt(n):.3f})",
-                      got=f"{mean:.4f}",
-                      hint="mean 1/(1-gamma) - 1 means offsets start at 0; mean 1/gamma means gamma and 1 - gamma are swapped")
+        raise fb.fail(
+            f"the mean of the offsets from {shown}",
+            expected=f"{want_mean:.4f} = 1 / (1 - gamma) (within {Z * sd / np.sqrt(n):.3f})",
+            got=f"{mean:.4f}",
+            hint="mean 1/(1-gamma) - 1 means offsets start at 0; mean 1/gamma means gamma and 1 - gamma are swapped",
+        )
     k = np.arange(1, 11)
     want = (1 - gamma) * gamma ** (k - 1)
     got = np.array([(out == kk).mean() for kk in k])
     se = np.sqrt(want * (1 - want) / n)
     bad = np.abs(got - want) > Z * se
     if bad.any():
-        rows = "\n".join(f"  Pr(Delta={kk}): expected {w:.4f}, got {g:.4f}" for kk, w, g in zip(k[bad], want[bad], got[bad]))
-        raise fb.fail(f"the frequencies of the offsets from {shown}", details=rows,
-                      hint="Delta is geometric on {1, 2, ...} with success probability 1 - gamma")
+        rows = "\n".join(
+            f"  Pr(Delta={kk}): expected {w:.4f}, got {g:.4f}"
+            for kk, w, g in zip(k[bad], want[bad], got[bad], strict=False)
+        )
+        raise fb.fail(
+            f"the frequencies of the offsets from {shown}",
+            details=rows,
+            hint="Delta is geometric on {1, 2, ...} with success probability 1 - gamma",
+        )
 
 
 def _uniform_data(n_traj: int, length: int, seed: int, size: int = 3, slip: float = 0.0):
@@ -75,7 +105,7 @@ def _pairs(student, ds, batch, gamma, seed):
     if not isinstance(out, (tuple, list)) or len(out) != 3:
         raise fb.fail(shown, expected="a tuple (states, actions, futures)", got=fb.type_name(out))
     names = ("states", "actions", "futures")
-    arrs = [fb.array(x, checked=shown, name=nm, shape=(batch,), kind="i") for x, nm in zip(out, names)]
+    arrs = [fb.array(x, checked=shown, name=nm, shape=(batch,), kind="i") for x, nm in zip(out, names, strict=False)]
     return shown, arrs
 
 
@@ -92,10 +122,13 @@ def test_q1_pairs_come_from_the_data(student):
     bad = [b for b in range(len(s)) if (int(s[b]), int(a[b]), int(x[b])) not in valid]
     if bad:
         rows = ", ".join(f"#{b}: (s={s[b]}, a={a[b]}, future={x[b]})" for b in bad[:4])
-        raise fb.fail(shown, inputs="4 trajectories of 6 steps on a 4x4 open grid",
-                      expected="triples (states[i, t], actions[i, t], states[i, t + Delta]) with 1 <= Delta and t + Delta <= T",
-                      got=f"{len(bad)} of {len(s)} triples that no trajectory contains, e.g. {rows}",
-                      hint="take the future from the same trajectory i, Delta >= 1 steps after t, never past the end")
+        raise fb.fail(
+            shown,
+            inputs="4 trajectories of 6 steps on a 4x4 open grid",
+            expected="triples (states[i, t], actions[i, t], states[i, t + Delta]) with 1 <= Delta and t + Delta <= T",
+            got=f"{len(bad)} of {len(s)} triples that no trajectory contains, e.g. {rows}",
+            hint="take the future from the same trajectory i, Delta >= 1 steps after t, never past the end",
+        )
 
 
 @pytest.mark.points(2)
@@ -136,7 +169,8 @@ def test_q1_pairs_follow_occupancy(student):
 
 
 class _Clock:
-    """Trajectories whose state is the time step: ``states[i, t] = t``, so a pair's future minus its state is its offset."""
+    """Trajectories whose state is the time step, ``states[i, t] = t``: a pair's future minus its state is its
+    offset."""
 
     def __init__(self, n: int, T: int, seed: int) -> None:
         self.states = np.tile(np.arange(T + 1, dtype=np.int64), (n, 1))
@@ -154,8 +188,12 @@ def test_q1_pairs_offsets_and_anchors_on_a_clock(student):
     inputs = f"{n} trajectories of {T} steps whose state is the time step (states[i, t] = t)"
     delta = x - s
     if delta.min() < 1 or delta.max() > T:
-        raise fb.fail(shown, inputs=inputs, expected=f"offsets future - state in 1..{T}",
-                      got=f"offsets in {delta.min()}..{delta.max()}")
+        raise fb.fail(
+            shown,
+            inputs=inputs,
+            expected=f"offsets future - state in 1..{T}",
+            got=f"offsets in {delta.min()}..{delta.max()}",
+        )
     k = np.arange(1, T + 1)
     want = (1 - gamma) * gamma ** (k - 1)
     want /= want.sum()
@@ -163,19 +201,29 @@ def test_q1_pairs_offsets_and_anchors_on_a_clock(student):
     se = np.sqrt(want * (1 - want) / batch)
     bad = np.abs(got - want) > Z * se
     if bad.any():
-        rows = "\n".join(f"  Pr(Delta={kk}): expected {w:.4f}, got {g:.4f}" for kk, w, g in zip(k[bad], want[bad], got[bad]))
-        raise fb.fail(shown, inputs=inputs, details="offsets (future - anchor) do not follow the geometric law "
-                      f"restricted to Delta <= T:\n{rows}",
-                      hint="clipping t + Delta at T puts extra mass on the last state; redraw Delta > T instead")
+        rows = "\n".join(
+            f"  Pr(Delta={kk}): expected {w:.4f}, got {g:.4f}"
+            for kk, w, g in zip(k[bad], want[bad], got[bad], strict=False)
+        )
+        raise fb.fail(
+            shown,
+            inputs=inputs,
+            details=f"offsets (future - anchor) do not follow the geometric law restricted to Delta <= T:\n{rows}",
+            hint="clipping t + Delta at T puts extra mass on the last state; redraw Delta > T instead",
+        )
     for kk in (1, 3):
         anchors = s[delta == kk]
         counts = np.bincount(anchors, minlength=T - kk + 1)[: T - kk + 1]
         p = 1.0 / (T - kk + 1)
         se_t = np.sqrt(p * (1 - p) / max(len(anchors), 1))
         if np.any(np.abs(counts / max(len(anchors), 1) - p) > Z * se_t):
-            raise fb.fail(shown, inputs=inputs, expected=f"anchors t uniform on 0..{T - kk} for pairs with Delta = {kk}",
-                          got=f"anchor frequencies {np.round(counts / max(len(anchors), 1), 3).tolist()}",
-                          hint="draw t uniformly among the times that leave room for the offset: 0..T - Delta")
+            raise fb.fail(
+                shown,
+                inputs=inputs,
+                expected=f"anchors t uniform on 0..{T - kk} for pairs with Delta = {kk}",
+                got=f"anchor frequencies {np.round(counts / max(len(anchors), 1), 3).tolist()}",
+                hint="draw t uniformly among the times that leave room for the offset: 0..T - Delta",
+            )
 
 
 @pytest.mark.points(1)
@@ -184,7 +232,10 @@ def test_q1_occupancy_from_pairs_counts(student):
     s = np.array([0, 0, 0, 1, 2, 2], dtype=np.int64)
     a = np.array([1, 1, 0, 0, 1, 1], dtype=np.int64)
     x = np.array([2, 1, 2, 0, 2, 2], dtype=np.int64)
-    shown = "occupancy_from_pairs(states=[0,0,0,1,2,2], actions=[1,1,0,0,1,1], futures=[2,1,2,0,2,2], n_states=3, n_actions=2)"
+    shown = (
+        "occupancy_from_pairs(states=[0,0,0,1,2,2], actions=[1,1,0,0,1,1], futures=[2,1,2,0,2,2], "
+        "n_states=3, n_actions=2)"
+    )
     out = student.call("occupancy_from_pairs", s, a, x, 3, 2, shown=shown)
     if not isinstance(out, (tuple, list)) or len(out) != 2:
         raise fb.fail(shown, expected="a tuple (M_hat, counts)", got=fb.type_name(out))
@@ -196,8 +247,15 @@ def test_q1_occupancy_from_pairs_counts(student):
     want[1, 0] = [1, 0, 0]
     want[2, 1] = [0, 0, 1]
     fb.equal(counts, np.array([[1, 2], [1, 0], [0, 2]]), checked=shown, name="counts", labels=("s", "a"))
-    fb.close(M_hat, want, checked=shown, name="M_hat", labels=("s", "a", "x"), atol=1e-12,
-             hint="divide each (s, a) row by its count; rows with no triple stay 0 (no division by zero)")
+    fb.close(
+        M_hat,
+        want,
+        checked=shown,
+        name="M_hat",
+        labels=("s", "a", "x"),
+        atol=1e-12,
+        hint="divide each (s, a) row by its count; rows with no triple stay 0 (no division by zero)",
+    )
 
 
 @pytest.mark.points(3)
@@ -209,14 +267,35 @@ def test_q1_monte_carlo_occupancy_matches_exact(student):
     pi = problems.random_policy(S, A, seed=7)
     shown = f"monte_carlo_occupancy(P, pi, gamma={gamma}, n_samples={n}, rng=np.random.default_rng(8))"
     inputs = "3x3 open grid with slip 0.2, a random policy (seed 7)"
-    M_mc = fb.array(student.call("monte_carlo_occupancy", P, pi, gamma, n, rng(8), shown=shown),
-                    checked=shown, name="M", shape=(S, A, S), inputs=inputs)
+    M_mc = fb.array(
+        student.call("monte_carlo_occupancy", P, pi, gamma, n, rng(8), shown=shown),
+        checked=shown,
+        name="M",
+        shape=(S, A, S),
+        inputs=inputs,
+    )
     sums = M_mc.sum(-1)
-    fb.close(sums, np.ones((S, A)), checked=f"rows of {shown} sum to 1", name="M.sum(-1)", labels=("s", "a"),
-             atol=1e-9, inputs=inputs)
+    fb.close(
+        sums,
+        np.ones((S, A)),
+        checked=f"rows of {shown} sum to 1",
+        name="M.sum(-1)",
+        labels=("s", "a"),
+        atol=1e-9,
+        inputs=inputs,
+    )
     M = problems.occupancy(P, pi, gamma)
     tol = Z * np.sqrt(M * (1 - M) / n) + 1.0 / n
-    fb.close(M_mc, M, checked=shown, name="M", labels=("s", "a", "x"), atol=0.0, rtol=0.0, inputs=inputs,
-             expected_from="gridworlds.exact.discounted_occupancy",
-             hint="the first step uses P[s, a], the next Delta - 1 steps follow pi; the future is the state after "
-             "Delta steps (not Delta - 1, not Delta + 1)") if np.any(np.abs(M_mc - M) > tol) else None
+    fb.close(
+        M_mc,
+        M,
+        checked=shown,
+        name="M",
+        labels=("s", "a", "x"),
+        atol=0.0,
+        rtol=0.0,
+        inputs=inputs,
+        expected_from="gridworlds.exact.discounted_occupancy",
+        hint="the first step uses P[s, a], the next Delta - 1 steps follow pi; the future is the state after "
+        "Delta steps (not Delta - 1, not Delta + 1)",
+    ) if np.any(np.abs(M_mc - M) > tol) else None

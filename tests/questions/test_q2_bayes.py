@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from crl_autograder import feedback as fb
 from crl_autograder import problems
 
@@ -32,10 +31,20 @@ def test_q2_future_marginal(student):
     """future_marginal(M, p_sa) is m[g] = sum_{s,a} p_sa[s, a] M[s, a, g]."""
     M, p_sa, m, _ = _problem()
     shown = "future_marginal(M, p_sa)"
-    got = fb.array(student.call("future_marginal", M, p_sa, shown=shown), checked=shown, name="m",
-                   shape=m.shape, inputs=INPUTS)
-    fb.close(got, m, checked=shown, name="m", labels=("g",), atol=1e-12, rtol=1e-9, inputs=INPUTS,
-             hint="weight every row M[s, a] by p_sa[s, a] (not uniformly) and sum over s and a")
+    got = fb.array(
+        student.call("future_marginal", M, p_sa, shown=shown), checked=shown, name="m", shape=m.shape, inputs=INPUTS
+    )
+    fb.close(
+        got,
+        m,
+        checked=shown,
+        name="m",
+        labels=("g",),
+        atol=1e-12,
+        rtol=1e-9,
+        inputs=INPUTS,
+        hint="weight every row M[s, a] by p_sa[s, a] (not uniformly) and sum over s and a",
+    )
 
 
 @pytest.mark.points(3)
@@ -43,10 +52,20 @@ def test_q2_density_ratio(student):
     """density_ratio(M, p_sa) is R = M / m, (S, A, S)."""
     M, p_sa, _, R = _problem()
     shown = "density_ratio(M, p_sa)"
-    got = fb.array(student.call("density_ratio", M, p_sa, shown=shown), checked=shown, name="R",
-                   shape=R.shape, inputs=INPUTS)
-    fb.close(got, R, checked=shown, name="R", labels=("s", "a", "g"), atol=1e-10, rtol=1e-8, inputs=INPUTS,
-             hint="R[s, a, g] = M[s, a, g] / m[g] with m the p_sa-weighted marginal of future states")
+    got = fb.array(
+        student.call("density_ratio", M, p_sa, shown=shown), checked=shown, name="R", shape=R.shape, inputs=INPUTS
+    )
+    fb.close(
+        got,
+        R,
+        checked=shown,
+        name="R",
+        labels=("s", "a", "g"),
+        atol=1e-10,
+        rtol=1e-8,
+        inputs=INPUTS,
+        hint="R[s, a, g] = M[s, a, g] / m[g] with m the p_sa-weighted marginal of future states",
+    )
 
 
 @pytest.mark.points(3)
@@ -55,10 +74,24 @@ def test_q2_bayes_optimal_classifier(student):
     M, p_sa, m, R = _problem()
     want = M / (M + m[None, None, :])
     shown = "bayes_optimal_classifier(M, p_sa)"
-    got = fb.array(student.call("bayes_optimal_classifier", M, p_sa, shown=shown), checked=shown, name="C",
-                   shape=want.shape, inputs=INPUTS)
-    fb.close(got, want, checked=shown, name="C", labels=("s", "a", "g"), atol=1e-10, rtol=1e-8, inputs=INPUTS,
-             hint="C* / (1 - C*) = R: the classifier gives the probability of 'positive', which grows with R")
+    got = fb.array(
+        student.call("bayes_optimal_classifier", M, p_sa, shown=shown),
+        checked=shown,
+        name="C",
+        shape=want.shape,
+        inputs=INPUTS,
+    )
+    fb.close(
+        got,
+        want,
+        checked=shown,
+        name="C",
+        labels=("s", "a", "g"),
+        atol=1e-10,
+        rtol=1e-8,
+        inputs=INPUTS,
+        hint="C* / (1 - C*) = R: the classifier gives the probability of 'positive', which grows with R",
+    )
 
 
 def _bce_truth(f: np.ndarray, M: np.ndarray, p_sa: np.ndarray, m: np.ndarray) -> float:
@@ -77,18 +110,29 @@ def test_q2_expected_bce_value(student):
     if not isinstance(got0, (float, int)) or isinstance(got0, bool):
         got0 = fb.array(got0, checked=shown, name="loss", shape=(), inputs=INPUTS)
     if abs(float(got0) - 2 * np.log(2)) > 1e-9:
-        raise fb.fail(shown, inputs=INPUTS, expected=f"2 log 2 = {2 * np.log(2):.6f} (each class costs log 2 at C = 1/2)",
-                      got=f"{float(got0):.6f}",
-                      hint="the positive and negative expectations are weighted equally and each sums its weights to 1")
+        raise fb.fail(
+            shown,
+            inputs=INPUTS,
+            expected=f"2 log 2 = {2 * np.log(2):.6f} (each class costs log 2 at C = 1/2)",
+            got=f"{float(got0):.6f}",
+            hint="the positive and negative expectations are weighted equally and each sums its weights to 1",
+        )
     f = np.random.default_rng(13).normal(0, 2, size=M.shape)
     want = _bce_truth(f, M, p_sa, m)
     shown = "expected_bce(f, M, p_sa) with f ~ N(0, 2^2) (seed 13)"
     got = student.call("expected_bce", f, M, p_sa, shown=shown)
-    got = float(fb.array(got, checked=shown, name="loss", shape=(), inputs=INPUTS)) if not isinstance(got, float) else got
+    got = (
+        float(fb.array(got, checked=shown, name="loss", shape=(), inputs=INPUTS)) if not isinstance(got, float) else got
+    )
     if abs(got - want) > 1e-9 * max(1, abs(want)):
-        raise fb.fail(shown, inputs=INPUTS, expected=f"{want:.8f}", got=f"{got:.8f}",
-                      hint="sum p_sa[s,a] (M[s,a,g] softplus(-f) + m[g] softplus(f)): positives weighted by M, "
-                      "negatives by the marginal m")
+        raise fb.fail(
+            shown,
+            inputs=INPUTS,
+            expected=f"{want:.8f}",
+            got=f"{got:.8f}",
+            hint="sum p_sa[s,a] (M[s,a,g] softplus(-f) + m[g] softplus(f)): positives weighted by M, "
+            "negatives by the marginal m",
+        )
 
 
 @pytest.mark.points(2)
@@ -106,7 +150,9 @@ def test_q2_expected_bce_minimised_by_log_ratio(student):
         val = float(fb.array(np.asarray(val), checked=shown, name="loss", shape=()))
         if not val > base:
             raise fb.fail(
-                "that log R minimises expected_bce", inputs=INPUTS + f"; perturbation {k} ~ N(0, 0.3^2) (seed 22)",
-                expected=f"expected_bce(log R + eps) > expected_bce(log R) = {base:.6f}", got=f"{val:.6f}",
+                "that log R minimises expected_bce",
+                inputs=INPUTS + f"; perturbation {k} ~ N(0, 0.3^2) (seed 22)",
+                expected=f"expected_bce(log R + eps) > expected_bce(log R) = {base:.6f}",
+                got=f"{val:.6f}",
                 hint="with equally weighted classes the optimal logit is log R; check the weights of the two terms",
             )

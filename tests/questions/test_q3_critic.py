@@ -11,11 +11,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-import gridworlds
 from crl_autograder import feedback as fb
 from crl_autograder import problems
 from crl_autograder.sandbox import dataset, exact_sampler
+
+import gridworlds
 
 pytestmark = pytest.mark.question("q3")
 
@@ -33,15 +33,26 @@ def _logits(B: int, seed: int) -> np.ndarray:
 def _loss(student, func: str, L: np.ndarray, shown: str) -> tuple[float, np.ndarray | None]:
     out = student.probe("loss", shown=shown, func=func, logits=L)
     if not out.get("is_tensor"):
-        raise fb.fail(shown, expected="a torch scalar tensor (so that .backward() trains the critic)",
-                      got=fb.type_name(out.get("value")),
-                      hint="compute with torch operations on the logits tensor; do not convert to numpy or float")
+        raise fb.fail(
+            shown,
+            expected="a torch scalar tensor (so that .backward() trains the critic)",
+            got=fb.type_name(out.get("value")),
+            hint="compute with torch operations on the logits tensor; do not convert to numpy or float",
+        )
     if out.get("shape") not in ([], [1]):
-        raise fb.fail(shown, expected="a scalar tensor (shape ())", got=f"shape {tuple(out.get('shape'))}",
-                      hint="average over the entries")
+        raise fb.fail(
+            shown,
+            expected="a scalar tensor (shape ())",
+            got=f"shape {tuple(out.get('shape'))}",
+            hint="average over the entries",
+        )
     if not out.get("requires_grad"):
-        raise fb.fail(shown, expected="a tensor that depends on the logits (requires_grad)",
-                      got="a tensor without gradient", hint="do not .detach() or rebuild the tensor from numbers")
+        raise fb.fail(
+            shown,
+            expected="a tensor that depends on the logits (requires_grad)",
+            got="a tensor without gradient",
+            hint="do not .detach() or rebuild the tensor from numbers",
+        )
     if "grad_error" in out:
         raise fb.fail(shown, got=f"backward() failed: {out['grad_error'].get('message')}")
     return float(np.asarray(out["value"]).reshape(())), out.get("grad")
@@ -61,9 +72,13 @@ def test_q3_binary_nce_value(student):
         why = ""
         if abs(got - plain) < 1e-6:
             why = " (that is the plain mean over all B^2 entries: it weights negatives B - 1 times more than positives)"
-        raise fb.fail(shown, expected=f"{want:.6f}", got=f"{got:.6f}{why}",
-                      hint="positives: the B diagonal entries; negatives: the B (B - 1) off-diagonal ones; average each "
-                      "class separately and add the two means (SPEC, lecture Eq. 9)")
+        raise fb.fail(
+            shown,
+            expected=f"{want:.6f}",
+            got=f"{got:.6f}{why}",
+            hint="positives: the B diagonal entries; negatives: the B (B - 1) off-diagonal ones; average each "
+            "class separately and add the two means (SPEC, lecture Eq. 9)",
+        )
 
 
 @pytest.mark.points(2)
@@ -78,8 +93,16 @@ def test_q3_binary_nce_gradient(student):
     _, grad = _loss(student, "binary_nce_loss", L, shown)
     if grad is None:
         raise fb.fail(shown, expected="a gradient with respect to L", got="no gradient reached L")
-    fb.close(grad, want, checked=shown, name="dloss/dL", labels=("i", "j"), atol=1e-7, rtol=1e-5,
-             hint="d/dL_ii of mean_i softplus(-L_ii) is -sigmoid(-L_ii) / B")
+    fb.close(
+        grad,
+        want,
+        checked=shown,
+        name="dloss/dL",
+        labels=("i", "j"),
+        atol=1e-7,
+        rtol=1e-5,
+        hint="d/dL_ii of mean_i softplus(-L_ii) is -sigmoid(-L_ii) / B",
+    )
 
 
 @pytest.mark.points(2)
@@ -93,9 +116,17 @@ def test_q3_infonce_value(student):
     got, _ = _loss(student, "infonce_loss", L, shown)
     if abs(got - want) > 1e-6:
         col = float(np.mean(np.log(np.exp(L).sum(axis=0)) - np.diag(L)))
-        why = " (that is the softmax over columns: the goals j of row i compete, so normalise over j)" if abs(got - col) < 1e-6 else ""
-        raise fb.fail(shown, expected=f"{want:.6f}", got=f"{got:.6f}{why}",
-                      hint="row i is (s_i, a_i); its positive is column i; cross-entropy with targets arange(B)")
+        why = (
+            " (that is the softmax over columns: the goals j of row i compete, so normalise over j)"
+            if abs(got - col) < 1e-6
+            else ""
+        )
+        raise fb.fail(
+            shown,
+            expected=f"{want:.6f}",
+            got=f"{got:.6f}{why}",
+            hint="row i is (s_i, a_i); its positive is column i; cross-entropy with targets arange(B)",
+        )
 
 
 def _critic(student, parametrisation: str):
@@ -104,8 +135,18 @@ def _critic(student, parametrisation: str):
     B = 6
     s, a, g = rng.integers(S, size=B), rng.integers(A, size=B), rng.integers(S, size=B)
     shown = f"Critic({S}, {A}, parametrisation={parametrisation!r}, repr_dim=8, hidden=16)"
-    out = student.probe("critic", shown=shown, n_states=S, n_actions=A, parametrisation=parametrisation, seed=0,
-                        states=s, actions=a, goals=g, options={"repr_dim": 8, "hidden": 16})
+    out = student.probe(
+        "critic",
+        shown=shown,
+        n_states=S,
+        n_actions=A,
+        parametrisation=parametrisation,
+        seed=0,
+        states=s,
+        actions=a,
+        goals=g,
+        options={"repr_dim": 8, "hidden": 16},
+    )
     if not out.get("is_module"):
         raise fb.fail(shown, expected="a torch.nn.Module", got="something else")
     inputs = f"states={s.tolist()}, actions={a.tolist()}, goals={g.tolist()}"
@@ -114,32 +155,68 @@ def _critic(student, parametrisation: str):
         piece = out.get(key, {})
         if not piece.get("ok"):
             err = piece.get("error", {})
-            raise fb.fail(f"{shown}.{what}", inputs=inputs,
-                          got=f"{err.get('type')}: {err.get('message')}\n{err.get('traceback', '')}")
-        return fb.array(piece["value"], checked=f"{shown}.{what}", name=what, shape=shape, allow_torch=True,
-                        inputs=inputs)
+            raise fb.fail(
+                f"{shown}.{what}",
+                inputs=inputs,
+                got=f"{err.get('type')}: {err.get('message')}\n{err.get('traceback', '')}",
+            )
+        return fb.array(
+            piece["value"], checked=f"{shown}.{what}", name=what, shape=shape, allow_torch=True, inputs=inputs
+        )
 
     pair = part("pairwise", "pairwise(states, actions, goals)", (B, B))
     fwd = part("forward", "forward on every (s_i, a_i, g_j)", (B * B,)).reshape(B, B)
-    fb.close(pair, fwd, checked=f"{shown}: pairwise[i, j] equals critic(s_i, a_i, g_j)", name="pairwise",
-             labels=("i", "j"), atol=1e-5, rtol=1e-4, inputs=inputs,
-             hint="pairwise pairs every (s_i, a_i) with every goal g_j; forward scores aligned triples")
+    fb.close(
+        pair,
+        fwd,
+        checked=f"{shown}: pairwise[i, j] equals critic(s_i, a_i, g_j)",
+        name="pairwise",
+        labels=("i", "j"),
+        atol=1e-5,
+        rtol=1e-4,
+        inputs=inputs,
+        hint="pairwise pairs every (s_i, a_i) with every goal g_j; forward scores aligned triples",
+    )
     table = part("table", "logit_table()", (S, A, S))
-    fb.close(table[s][:, None, :][np.arange(B), 0][:, g] if False else table[s, a][:, g], pair,
-             checked=f"{shown}: logit_table()[s_i, a_i, g_j] equals pairwise[i, j]", name="logit_table",
-             labels=("i", "j"), atol=1e-5, rtol=1e-4, inputs=inputs)
+    fb.close(
+        table[s][:, None, :][np.arange(B), 0][:, g] if False else table[s, a][:, g],
+        pair,
+        checked=f"{shown}: logit_table()[s_i, a_i, g_j] equals pairwise[i, j]",
+        name="logit_table",
+        labels=("i", "j"),
+        atol=1e-5,
+        rtol=1e-4,
+        inputs=inputs,
+    )
     if parametrisation in ("inner_product", "l2"):
         phi = part("phi", "phi(states, actions)", (B, 8))
         psi = part("psi", "psi(goals)", (B, 8))
         if parametrisation == "inner_product":
-            fb.close(pair, phi @ psi.T, checked=f"{shown}: pairwise = phi @ psi.T", name="pairwise",
-                     labels=("i", "j"), atol=1e-5, rtol=1e-4, inputs=inputs, hint="f(s, a, g) = phi(s, a) . psi(g)")
+            fb.close(
+                pair,
+                phi @ psi.T,
+                checked=f"{shown}: pairwise = phi @ psi.T",
+                name="pairwise",
+                labels=("i", "j"),
+                atol=1e-5,
+                rtol=1e-4,
+                inputs=inputs,
+                hint="f(s, a, g) = phi(s, a) . psi(g)",
+            )
         else:
             sq = ((phi[:, None, :] - psi[None, :, :]) ** 2).sum(-1)
             b = pair + sq
-            fb.close(b, np.full_like(b, b.mean()), checked=f"{shown}: pairwise + ||phi_i - psi_j||^2 is one constant b",
-                     name="pairwise + dist^2", labels=("i", "j"), atol=1e-4, rtol=1e-4, inputs=inputs,
-                     hint="f = b - ||phi(s, a) - psi(g)||^2 with one learned scalar b (squared distance, not distance)")
+            fb.close(
+                b,
+                np.full_like(b, b.mean()),
+                checked=f"{shown}: pairwise + ||phi_i - psi_j||^2 is one constant b",
+                name="pairwise + dist^2",
+                labels=("i", "j"),
+                atol=1e-4,
+                rtol=1e-4,
+                inputs=inputs,
+                hint="f = b - ||phi(s, a) - psi(g)||^2 with one learned scalar b (squared distance, not distance)",
+            )
 
 
 @pytest.mark.points(2)
@@ -164,8 +241,9 @@ def test_q3_critic_l2_consistent(student):
 #: mlp corr 0.973, offset -0.03, excess 0.0096; inner_product 0.965, -0.02, 0.012; l2 0.929, -0.16, 0.037.
 TRAIN_TARGETS = {
     "mlp": dict(kwargs=dict(n_steps=300, batch_size=64, lr=3e-3, hidden=64), corr=0.90, offset=0.5, excess=0.04),
-    "inner_product": dict(kwargs=dict(n_steps=300, batch_size=64, lr=1e-2, hidden=64), corr=0.90, offset=0.5,
-                          excess=0.04),
+    "inner_product": dict(
+        kwargs=dict(n_steps=300, batch_size=64, lr=1e-2, hidden=64), corr=0.90, offset=0.5, excess=0.04
+    ),
     "l2": dict(kwargs=dict(n_steps=400, batch_size=64, lr=2e-2, hidden=64), corr=0.85, offset=0.6, excess=0.10),
 }
 GAMMA = 0.7
@@ -188,8 +266,14 @@ def train(student, parametrisation: str, seed: int = 0, loss: str = "binary_nce"
     kwargs = dict(gamma=GAMMA, parametrisation=parametrisation, loss=loss, seed=seed, progress=False, **kw)
     args = ", ".join(f"{k}={v!r}" for k, v in kwargs.items())
     shown = f"train_critic(dataset, {args}, sampler=<exact futures>)"
-    out = student.probe("train", shown=shown, timeout=60, dataset=dataset(ds), kwargs=kwargs,
-                        sampler=exact_sampler(P, pi, GAMMA, seed=1))
+    out = student.probe(
+        "train",
+        shown=shown,
+        timeout=60,
+        dataset=dataset(ds),
+        kwargs=kwargs,
+        sampler=exact_sampler(P, pi, GAMMA, seed=1),
+    )
     piece = out["table"]
     if not piece.get("ok"):
         err = piece.get("error", {})
@@ -203,8 +287,11 @@ def check_training(student, parametrisation: str) -> None:
     target = TRAIN_TARGETS[parametrisation]
     inputs = "200 uniform-policy trajectories of 50 steps on a 3x3 open grid, gamma=0.7, seed 0"
     if not isinstance(log, dict) or not {"step", "loss", "logit_pos", "logit_neg", "accuracy"} <= set(log):
-        raise fb.fail(f"the log returned by {shown}", expected="a dict with keys step, loss, logit_pos, logit_neg, accuracy",
-                      got=fb.type_name(log) if not isinstance(log, dict) else f"keys {sorted(log)}")
+        raise fb.fail(
+            f"the log returned by {shown}",
+            expected="a dict with keys step, loss, logit_pos, logit_neg, accuracy",
+            got=fb.type_name(log) if not isinstance(log, dict) else f"keys {sorted(log)}",
+        )
     lengths = {k: len(log[k]) if isinstance(log[k], (list, tuple, np.ndarray)) else -1 for k in log}
     n = target["kwargs"]["n_steps"]
     if set(lengths[k] for k in ("step", "loss", "logit_pos", "logit_neg", "accuracy")) != {n}:
@@ -215,7 +302,9 @@ def check_training(student, parametrisation: str) -> None:
     corr = float(np.corrcoef(table.ravel(), logR.ravel())[0, 1])
 
     def bce(f):
-        return float(np.sum(p_sa[:, :, None] * M * _softplus(-f)) + np.sum(p_sa[:, :, None] * m[None, None, :] * _softplus(f)))
+        return float(
+            np.sum(p_sa[:, :, None] * M * _softplus(-f)) + np.sum(p_sa[:, :, None] * m[None, None, :] * _softplus(f))
+        )
 
     excess = bce(table) - bce(logR)
     worst = np.argsort(-np.abs(diff).ravel())[:3]
@@ -223,12 +312,15 @@ def check_training(student, parametrisation: str) -> None:
         f"  f[s={i[0]}, a={i[1]}, g={i[2]}]: log R {logR[i]:.3f}, learned {table[i]:.3f}"
         for i in (np.unravel_index(k, table.shape) for k in worst)
     )
-    details = (f"correlation with log R {corr:.3f} (need >= {target['corr']}), mean offset (learned - log R, weighted "
-               f"by the data) {offset:+.3f} (need |.| <= {target['offset']}), excess expected loss over the Bayes-optimal "
-               f"{excess:.4f} (need <= {target['excess']}).\nLargest differences:\n{rows}")
+    details = (
+        f"correlation with log R {corr:.3f} (need >= {target['corr']}), mean offset (learned - log R, weighted "
+        f"by the data) {offset:+.3f} (need |.| <= {target['offset']}), excess expected loss over the Bayes-optimal "
+        f"{excess:.4f} (need <= {target['excess']}).\nLargest differences:\n{rows}"
+    )
     if corr < target["corr"] or abs(offset) > target["offset"] or excess > target["excess"]:
         hint = "an offset near -log(B - 1) = %.2f means the loss averages over all B^2 logits" % -np.log(
-            target["kwargs"]["batch_size"] - 1)
+            target["kwargs"]["batch_size"] - 1
+        )
         raise fb.fail(f"that {shown} learns log R", inputs=inputs, details=details, hint=hint)
 
 

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from crl_autograder import feedback as fb
 from crl_autograder import problems
 from crl_autograder.sandbox import rng
@@ -29,8 +28,14 @@ def test_q4_greedy_policy_is_argmax_over_actions(student):
     values = np.random.default_rng(51).normal(size=(6, 4, 6))
     shown = "greedy_policy(values) for values ~ N(0, 1) of shape (S=6, A=4, G=6) (seed 51)"
     got = _greedy(student, values, shown)
-    fb.equal(got, values.argmax(axis=1), checked=shown, name="actions", labels=("s", "g"),
-             hint="maximise over axis 1 (actions), not over goals; argmax, not argmin")
+    fb.equal(
+        got,
+        values.argmax(axis=1),
+        checked=shown,
+        name="actions",
+        labels=("s", "g"),
+        hint="maximise over axis 1 (actions), not over goals; argmax, not argmin",
+    )
 
 
 @pytest.mark.points(3)
@@ -39,8 +44,14 @@ def test_q4_greedy_policy_ties_go_to_lowest_action(student):
     values = np.random.default_rng(52).integers(0, 3, size=(5, 5, 5)).astype(float)
     shown = "greedy_policy(values) for integer-valued values in {0, 1, 2} (many exact ties), shape (5, 5, 5)"
     got = _greedy(student, values, shown)
-    fb.equal(got, values.argmax(axis=1), checked=shown, name="actions", labels=("s", "g"),
-             hint="np.argmax returns the first maximum; ties must go to the lowest action index (SPEC)")
+    fb.equal(
+        got,
+        values.argmax(axis=1),
+        checked=shown,
+        name="actions",
+        labels=("s", "g"),
+        hint="np.argmax returns the first maximum; ties must go to the lowest action index (SPEC)",
+    )
 
 
 @pytest.mark.points(2)
@@ -54,10 +65,16 @@ def test_q4_greedy_policy_tie_tolerance(student):
     want = np.array([[0, 2], [0, 0]])
     shown = "greedy_policy(values, tie_tolerance=1e-9) with near-ties of 1e-12"
     got = _greedy(student, values, shown, tie_tolerance=1e-9)
-    fb.equal(got, want, checked=shown, name="actions", labels=("s", "g"),
-             inputs="values[0, :, 0] = [1, 1 + 1e-12, 0.5], values[0, :, 1] = [0.2, 0.9, 0.901], "
-             "values[1, :, 1] = [-1, -1 - 1e-12, -1 + 1e-12]",
-             hint="an action is tied when its value is >= max - tie_tolerance; take the first tied action")
+    fb.equal(
+        got,
+        want,
+        checked=shown,
+        name="actions",
+        labels=("s", "g"),
+        inputs="values[0, :, 0] = [1, 1 + 1e-12, 0.5], values[0, :, 1] = [0.2, 0.9, 0.901], "
+        "values[1, :, 1] = [-1, -1 - 1e-12, -1 + 1e-12]",
+        hint="an action is tied when its value is >= max - tie_tolerance; take the first tied action",
+    )
 
 
 def reach_probability(P: np.ndarray, actions: np.ndarray, horizon: int) -> np.ndarray:
@@ -90,7 +107,16 @@ def test_q4_rollouts_reach_goals_at_the_exact_rate(student):
     want = reach_probability(P, actions, horizon)
     tol = 5 * np.sqrt(want * (1 - want) / reps) + 1.0 / reps
     if np.any(np.abs(rate - want) > tol):
-        fb.close(rate, want, checked=shown, name="success rate", labels=("start", "goal"), atol=0, rtol=0,
-                 inputs=inputs, expected_from="exact reaching probability, 5 standard errors allowed",
-                 hint="success means s_t = g for some 1 <= t <= horizon: starting on the goal does not count, "
-                 "and each step uses actions[s, g] of the current state")
+        fb.close(
+            rate,
+            want,
+            checked=shown,
+            name="success rate",
+            labels=("start", "goal"),
+            atol=0,
+            rtol=0,
+            inputs=inputs,
+            expected_from="exact reaching probability, 5 standard errors allowed",
+            hint="success means s_t = g for some 1 <= t <= horizon: starting on the goal does not count, "
+            "and each step uses actions[s, g] of the current state",
+        )

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from crl_autograder import feedback as fb
 from crl_autograder.sandbox import Torch, tensor
 
@@ -26,8 +25,16 @@ def test_q5_l2_logits_numpy(student):
     want = 0.7 - ((phi[:, None] - psi[None]) ** 2).sum(-1)
     shown = "l2_logits(phi (5, 3), psi (4, 3), bias=0.7) with normal entries (seed 61)"
     got = fb.array(student.call("l2_logits", phi, psi, 0.7, shown=shown), checked=shown, name="L", shape=(5, 4))
-    fb.close(got, want, checked=shown, name="L", labels=("i", "j"), atol=1e-9, rtol=1e-9,
-             hint="bias - squared distance: ||x - y||^2 = |x|^2 - 2 x.y + |y|^2, no square root")
+    fb.close(
+        got,
+        want,
+        checked=shown,
+        name="L",
+        labels=("i", "j"),
+        atol=1e-9,
+        rtol=1e-9,
+        hint="bias - squared distance: ||x - y||^2 = |x|^2 - 2 x.y + |y|^2, no square root",
+    )
 
 
 @pytest.mark.points(2)
@@ -38,8 +45,12 @@ def test_q5_l2_logits_torch_is_differentiable(student):
     shown = "l2_logits(phi, psi) with torch float64 tensors (phi requires grad)"
     out = student.call("l2_logits", tensor(phi, grad=True), tensor(psi), shown=shown)
     if not isinstance(out, Torch):
-        raise fb.fail(shown, expected="a torch tensor (the critic trains through it)", got=fb.type_name(out),
-                      hint="use torch operations when the inputs are tensors (no np.asarray)")
+        raise fb.fail(
+            shown,
+            expected="a torch tensor (the critic trains through it)",
+            got=fb.type_name(out),
+            hint="use torch operations when the inputs are tensors (no np.asarray)",
+        )
     if not out.requires_grad:
         raise fb.fail(shown, expected="a tensor with requires_grad=True", got="a tensor without gradient")
     fb.close(out.array, want, checked=shown, name="L", labels=("i", "j"), atol=1e-9, rtol=1e-9)
@@ -56,10 +67,21 @@ def test_q5_greedy_action_in_representation_batch(student):
     rng = np.random.default_rng(63)
     phi_sa, psi_g = rng.normal(size=(4, 5, 3)), rng.normal(size=(6, 3))
     shown = "greedy_action_in_representation(phi_sa (4, 5, 3), psi_g (6, 3)) (seed 63)"
-    got = fb.array(student.call("greedy_action_in_representation", phi_sa, psi_g, shown=shown), checked=shown,
-                   name="actions", shape=(4, 6), kind="i")
-    fb.equal(got, _greedy_truth(phi_sa, psi_g), checked=shown, name="actions", labels=("s", "g"),
-             hint="the best action is the CLOSEST representation (argmin of the distance, argmax of the logit)")
+    got = fb.array(
+        student.call("greedy_action_in_representation", phi_sa, psi_g, shown=shown),
+        checked=shown,
+        name="actions",
+        shape=(4, 6),
+        kind="i",
+    )
+    fb.equal(
+        got,
+        _greedy_truth(phi_sa, psi_g),
+        checked=shown,
+        name="actions",
+        labels=("s", "g"),
+        hint="the best action is the CLOSEST representation (argmin of the distance, argmax of the logit)",
+    )
 
 
 @pytest.mark.points(1)
@@ -72,8 +94,9 @@ def test_q5_greedy_action_in_representation_single(student):
     if isinstance(got, np.ndarray) and got.size == 1:
         got = got.item()
     if not isinstance(got, int) or got != 1:
-        raise fb.fail(shown, inputs="phi rows [0,0], [1,1], [0.9,1.2], [3,3]", expected="1 (an int)",
-                      got=fb.type_name(got))
+        raise fb.fail(
+            shown, inputs="phi rows [0,0], [1,1], [0.9,1.2], [3,3]", expected="1 (an int)", got=fb.type_name(got)
+        )
 
 
 @pytest.mark.points(3)
@@ -84,8 +107,15 @@ def test_q5_interpolate_includes_both_ends(student):
     want = (1 - alpha) * a + alpha * b
     shown = "interpolate(psi_start=[0, 2, -1], psi_goal=[3, -1, 1], n_waypoints=4)"
     got = fb.array(student.call("interpolate", a, b, 4, shown=shown), checked=shown, name="points", shape=(4, 3))
-    fb.close(got, want, checked=shown, name="points", labels=("k", "dim"), atol=1e-12,
-             hint="alpha_k = k / (n - 1) for k = 0, ..., n - 1: the first point is psi_start, the last psi_goal")
+    fb.close(
+        got,
+        want,
+        checked=shown,
+        name="points",
+        labels=("k", "dim"),
+        atol=1e-12,
+        hint="alpha_k = k / (n - 1) for k = 0, ..., n - 1: the first point is psi_start, the last psi_goal",
+    )
 
 
 @pytest.mark.points(2)
@@ -95,6 +125,7 @@ def test_q5_nearest_states(student):
     psi_all, points = rng.normal(size=(7, 2)), rng.normal(size=(9, 2))
     want = ((points[:, None] - psi_all[None]) ** 2).sum(-1).argmin(1)
     shown = "nearest_states(points (9, 2), psi_all (7, 2)) (seed 64)"
-    got = fb.array(student.call("nearest_states", points, psi_all, shown=shown), checked=shown, name="states",
-                   shape=(9,), kind="i")
+    got = fb.array(
+        student.call("nearest_states", points, psi_all, shown=shown), checked=shown, name="states", shape=(9,), kind="i"
+    )
     fb.equal(got, want, checked=shown, name="states", labels=("point",), hint="argmin over states of the distance")

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from crl_autograder import feedback as fb
 from crl_autograder import problems
 
@@ -28,8 +27,15 @@ def test_q6_outcome_rewards(student):
     """outcome_rewards(S, good, bad) is +1 on good states, -1 on bad ones, 0 elsewhere."""
     shown = "outcome_rewards(5, good_states=[0, 3], bad_states=[2])"
     got = fb.array(student.call("outcome_rewards", 5, [0, 3], [2], shown=shown), checked=shown, name="r", shape=(5,))
-    fb.close(got, np.array([1, 0, -1, 1, 0.0]), checked=shown, name="r", labels=("x",), atol=0,
-             hint="bad outcomes carry reward -1 (not 0)")
+    fb.close(
+        got,
+        np.array([1, 0, -1, 1, 0.0]),
+        checked=shown,
+        name="r",
+        labels=("x",),
+        atol=0,
+        hint="bad outcomes carry reward -1 (not 0)",
+    )
 
 
 def _problem():
@@ -50,10 +56,21 @@ def test_q6_q_from_all_states_weighted_by_marginal_is_exact(student):
     want = M @ r
     shown = "q_from_samples(log R (S, A, S), r (S,), weights=m)"
     inputs = "random MDP S=6, A=3 (seed 71), random policy, gamma=0.8, uniform p_sa, r ~ N(0, 1) (seed 73)"
-    got = fb.array(student.call("q_from_samples", logR, r, m, shown=shown), checked=shown, name="Q", shape=(6, 3),
-                   inputs=inputs)
-    fb.close(got, want, checked=shown, name="Q", labels=("s", "a"), atol=1e-9, rtol=1e-7, inputs=inputs,
-             expected_from="M @ r", hint="Q = sum_k w_k exp(f_k) r_k / sum_k w_k: exponentiate the logit (R = exp f)")
+    got = fb.array(
+        student.call("q_from_samples", logR, r, m, shown=shown), checked=shown, name="Q", shape=(6, 3), inputs=inputs
+    )
+    fb.close(
+        got,
+        want,
+        checked=shown,
+        name="Q",
+        labels=("s", "a"),
+        atol=1e-9,
+        rtol=1e-7,
+        inputs=inputs,
+        expected_from="M @ r",
+        hint="Q = sum_k w_k exp(f_k) r_k / sum_k w_k: exponentiate the logit (R = exp f)",
+    )
 
 
 @pytest.mark.points(3)
@@ -63,11 +80,20 @@ def test_q6_q_from_sampled_states(student):
     K = 20000
     xs = np.random.default_rng(74).choice(len(m), size=K, p=m)
     shown = f"q_from_samples(log R[:, :, x] (S, A, K={K}), r[x]) for x ~ m (seed 74)"
-    got = fb.array(student.call("q_from_samples", logR[:, :, xs], r[xs], shown=shown), checked=shown, name="Q",
-                   shape=(6, 3))
+    got = fb.array(
+        student.call("q_from_samples", logR[:, :, xs], r[xs], shown=shown), checked=shown, name="Q", shape=(6, 3)
+    )
     terms = np.exp(logR[:, :, xs]) * r[xs]
-    fb.close(got, terms.mean(-1), checked=shown, name="Q", labels=("s", "a"), atol=1e-9, rtol=1e-7,
-             hint="the mean over the K samples of exp(f(s, a, x_k)) * r_k")
+    fb.close(
+        got,
+        terms.mean(-1),
+        checked=shown,
+        name="Q",
+        labels=("s", "a"),
+        atol=1e-9,
+        rtol=1e-7,
+        hint="the mean over the K samples of exp(f(s, a, x_k)) * r_k",
+    )
     se = terms.std(-1) / np.sqrt(K)
     if np.any(np.abs(got - M @ r) > 5 * se + 1e-12):
         fb.close(got, M @ r, checked=shown, name="Q", labels=("s", "a"), atol=0, rtol=0)
@@ -79,6 +105,12 @@ def test_q6_q_with_minus_inf_logits(student):
     logits = np.array([[0.0, -np.inf, np.log(2.0)]])
     r = np.array([1.0, -1.0, 0.5])
     shown = "q_from_samples([[0, -inf, log 2]], r=[1, -1, 0.5])"
-    got = fb.array(student.call("q_from_samples", logits, r, shown=shown), checked=shown, name="Q", shape=(1,),
-                   finite=True, hint="exp(-inf) = 0 already; do not take the log of rewards or divide by R")
+    got = fb.array(
+        student.call("q_from_samples", logits, r, shown=shown),
+        checked=shown,
+        name="Q",
+        shape=(1,),
+        finite=True,
+        hint="exp(-inf) = 0 already; do not take the log of rewards or divide by R",
+    )
     fb.close(got, np.array([(1.0 + 0.0 + 1.0) / 3]), checked=shown, name="Q", atol=1e-12)

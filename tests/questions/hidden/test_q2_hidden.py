@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from crl_autograder import feedback as fb
 from crl_autograder import problems
 
@@ -39,21 +38,45 @@ def test_q2_ratio_and_classifier_where_marginal_is_zero(student):
     R = fb.array(R, checked=shown, name="R", shape=M.shape, inputs=inputs, finite=False)
     if np.any(np.isnan(R)):
         bad = tuple(int(i) for i in np.argwhere(np.isnan(R))[0])
-        raise fb.fail(shown, inputs=inputs, expected="no NaN: R = 0 where M = 0 and m = 0, inf where M > 0 = m",
-                      got=f"NaN at {bad}", hint="0 / 0 is NaN in numpy: use np.divide(..., where=m > 0) and set the rest")
+        raise fb.fail(
+            shown,
+            inputs=inputs,
+            expected="no NaN: R = 0 where M = 0 and m = 0, inf where M > 0 = m",
+            got=f"NaN at {bad}",
+            hint="0 / 0 is NaN in numpy: use np.divide(..., where=m > 0) and set the rest",
+        )
     want = np.zeros_like(M)
     ok = m > 0
     want[:, :, ok] = M[:, :, ok] / m[ok]
     want[:, :, ~ok] = np.where(M[:, :, ~ok] > 0, np.inf, 0.0)
     if not np.array_equal(np.isinf(R), np.isinf(want)):
-        raise fb.fail(shown, inputs=inputs, expected="R[3, 1, 4] = inf (M > 0, m = 0) and 0 for the others of goal 4",
-                      got=f"R[:, :, 4] = {np.round(R[:, :, 4], 4).tolist()}")
+        raise fb.fail(
+            shown,
+            inputs=inputs,
+            expected="R[3, 1, 4] = inf (M > 0, m = 0) and 0 for the others of goal 4",
+            got=f"R[:, :, 4] = {np.round(R[:, :, 4], 4).tolist()}",
+        )
     fin = np.isfinite(want)
     fb.close(R[fin], want[fin], checked=shown, name="R (finite entries)", inputs=inputs, atol=1e-10, rtol=1e-8)
     shown = "bayes_optimal_classifier(M, p_sa)"
-    C = fb.array(student.call("bayes_optimal_classifier", M, p_sa, shown=shown), checked=shown, name="C",
-                 shape=M.shape, inputs=inputs, hint="compute M / (M + m) and put 0 where M + m = 0")
+    C = fb.array(
+        student.call("bayes_optimal_classifier", M, p_sa, shown=shown),
+        checked=shown,
+        name="C",
+        shape=M.shape,
+        inputs=inputs,
+        hint="compute M / (M + m) and put 0 where M + m = 0",
+    )
     total = M + m[None, None, :]
     wantC = np.divide(M, total, out=np.zeros_like(M), where=total > 0)
-    fb.close(C, wantC, checked=shown, name="C", labels=("s", "a", "g"), atol=1e-10, rtol=1e-8, inputs=inputs,
-             hint="C* = M / (M + m) is 1 where m = 0 < M and 0 where both are 0")
+    fb.close(
+        C,
+        wantC,
+        checked=shown,
+        name="C",
+        labels=("s", "a", "g"),
+        atol=1e-10,
+        rtol=1e-8,
+        inputs=inputs,
+        hint="C* = M / (M + m) is 1 where m = 0 < M and 0 where both are 0",
+    )

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from crl_autograder import feedback as fb
 
 pytestmark = [pytest.mark.question("q3"), pytest.mark.hidden]
@@ -19,6 +18,9 @@ def test_q3_training_is_deterministic(student):
     _, second, _, _ = train(student, "inner_product", seed=3, n_steps=60)
     if not np.allclose(first, second, atol=1e-6, rtol=0):
         k = np.unravel_index(np.argmax(np.abs(first - second)), first.shape)
-        raise fb.fail(f"{shown} run twice", expected="the same logit table (seeded initial weights and batches)",
-                      got=f"tables differing by up to {np.abs(first - second).max():.3g} (at {tuple(int(i) for i in k)})",
-                      hint="seed torch (torch.manual_seed(seed)) and numpy (np.random.default_rng(seed)) from `seed`")
+        raise fb.fail(
+            f"{shown} run twice",
+            expected="the same logit table (seeded initial weights and batches)",
+            got=f"tables differing by up to {np.abs(first - second).max():.3g} (at {tuple(int(i) for i in k)})",
+            hint="seed torch (torch.manual_seed(seed)) and numpy (np.random.default_rng(seed)) from `seed`",
+        )

@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
-
 from crl_autograder import feedback as fb
 from crl_autograder import problems
+
 from gridworlds import exact
 
 pytestmark = [pytest.mark.question("q4"), pytest.mark.hidden]
@@ -27,6 +26,14 @@ def test_q4_ratio_iteration_reaches_optimal_values(student):
         raise fb.fail(shown, expected="actions in [0, 5)", got=f"values in [{actions.min()}, {actions.max()}]")
     V = exact.goal_values(P, actions, gamma)
     V_star = exact.optimal_goal_values(P, gamma)
-    fb.close(V, V_star, checked=f"goal values of the policy from {shown}", name="V", labels=("s", "g"), atol=1e-6,
-             rtol=1e-6, expected_from="gridworlds.exact.optimal_goal_values",
-             hint="greedy_policy must take the argmax over actions (axis 1) of the (S, A, G) ratio")
+    fb.close(
+        V,
+        V_star,
+        checked=f"goal values of the policy from {shown}",
+        name="V",
+        labels=("s", "g"),
+        atol=1e-6,
+        rtol=1e-6,
+        expected_from="gridworlds.exact.optimal_goal_values",
+        hint="greedy_policy must take the argmax over actions (axis 1) of the (S, A, G) ratio",
+    )

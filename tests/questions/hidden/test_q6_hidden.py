@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from crl_autograder import feedback as fb
 from crl_autograder import problems
 
@@ -23,7 +22,17 @@ def test_q6_unnormalised_weights_and_goal_set_value(student):
     r = np.zeros(S)
     r[[1, 3]] = 1.0
     shown = "q_from_samples(log R, r = 1 on {1, 3}, weights=3 * m)"
-    got = fb.array(student.call("q_from_samples", np.log(R), r, 3 * m, shown=shown), checked=shown, name="Q",
-                   shape=(S, A))
-    fb.close(got, M[:, :, 1] + M[:, :, 3], checked=shown, name="Q", labels=("s", "a"), atol=1e-9, rtol=1e-7,
-             expected_from="M[:, :, 1] + M[:, :, 3]", hint="divide by the sum of the weights")
+    got = fb.array(
+        student.call("q_from_samples", np.log(R), r, 3 * m, shown=shown), checked=shown, name="Q", shape=(S, A)
+    )
+    fb.close(
+        got,
+        M[:, :, 1] + M[:, :, 3],
+        checked=shown,
+        name="Q",
+        labels=("s", "a"),
+        atol=1e-9,
+        rtol=1e-7,
+        expected_from="M[:, :, 1] + M[:, :, 3]",
+        hint="divide by the sum of the weights",
+    )

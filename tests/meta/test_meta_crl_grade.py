@@ -1,0 +1,50 @@
+"""Meta-test: crl-grade grades a class directory in parallel and writes points per question per student."""
+
+from __future__ import annotations
+
+import csv
+import os
+import shutil
+import subprocess
+import sys
+
+import pytest
+from meta_catalogue import SOLUTIONS
+from meta_harness import REPO
+
+pytestmark = pytest.mark.meta
+
+
+def test_meta_crl_grade_class_directory(tmp_path):
+    klass = tmp_path / "class"
+    shutil.copytree(SOLUTIONS, klass / "alice", ignore=shutil.ignore_patterns("__pycache__"))
+    (klass / "bob").mkdir()
+    for name in ("sampling.py", "bayes.py"):
+        shutil.copyfile(os.path.join(SOLUTIONS, name), klass / "bob" / name)
+    out_csv = tmp_path / "grades.csv"
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "instructor.grade",
+            str(klass),
+            "--csv",
+            str(out_csv),
+            "--jobs",
+            "2",
+            "--out",
+            str(tmp_path / "json"),
+            "--no-progress",
+        ],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        env=dict(os.environ, OMP_NUM_THREADS="1"),
+        timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    with open(out_csv) as f:
+        rows = {r["student"]: r for r in csv.DictReader(f)}
+    assert float(rows["alice"]["total"]) == 100
+    assert float(rows["bob"]["q1"]) == 15 and float(rows["bob"]["q2"]) == 15 and float(rows["bob"]["total"]) == 30
+    assert (tmp_path / "json" / "alice.json").exists() and "alice" in proc.stdout
