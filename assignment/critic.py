@@ -63,14 +63,16 @@ def binary_nce_loss(logits: torch.Tensor) -> torch.Tensor:
     """
     logits = _check_square_logits(logits)
     # TODO (Q3 binary_nce_loss): fill in this block, then delete the raise below.
-    # positives are the diagonal (torch.diagonal), negatives the entries with i != j (mask with torch.eye).
+    # positives are the diagonal (torch.diagonal), negatives the entries with i != j (mask with torch.eye, or
+    # sum over all entries minus the diagonal).
     # loss = mean(softplus(-diag)) + mean over the B(B-1) off-diagonal entries of softplus(L). Use F.softplus,
     # never log(sigmoid(.)) (it underflows). Average each class separately: the classes are weighted equally.
     raise NotImplementedError(
         "Q3 binary_nce_loss is not implemented yet. positives are the diagonal (torch.diagonal), negatives "
-        "the entries with i != j (mask with torch.eye). loss = mean(softplus(-diag)) + mean over the B(B-1) "
-        "off-diagonal entries of softplus(L). Use F.softplus, never log(sigmoid(.)) (it underflows). Average "
-        "each class separately: the classes are weighted equally."
+        "the entries with i != j (mask with torch.eye, or sum over all entries minus the diagonal). loss = "
+        "mean(softplus(-diag)) + mean over the B(B-1) off-diagonal entries of softplus(L). Use F.softplus, "
+        "never log(sigmoid(.)) (it underflows). Average each class separately: the classes are weighted "
+        "equally."
     )
 
 
@@ -278,7 +280,7 @@ class TrainingConfig:
 #: Defaults per parametrisation, chosen to meet the Pearson >= 0.95 and excess loss <= 5% targets on four_rooms
 #: (gamma = 0.9, uniform data policy) within 30 s on one thread.
 DEFAULT_CONFIGS: dict[str, TrainingConfig] = {
-    "mlp": TrainingConfig(n_steps=3000, batch_size=128, lr=1e-3, hidden=256, n_hidden=2),
+    "mlp": TrainingConfig(n_steps=4000, batch_size=64, lr=3e-3, hidden=256, n_hidden=1),
     "inner_product": TrainingConfig(n_steps=3000, batch_size=256, lr=3e-3, repr_dim=64, hidden=256, n_hidden=1),
     "l2": TrainingConfig(n_steps=3000, batch_size=256, lr=3e-3, repr_dim=64, hidden=256, n_hidden=1),
 }
@@ -312,11 +314,13 @@ def batch_statistics(logits: torch.Tensor) -> dict[str, float]:
     with torch.no_grad():
         batch = logits.shape[0]
         diagonal = torch.diagonal(logits)
-        off = logits[~torch.eye(batch, dtype=torch.bool)]
+        n_negatives = batch * (batch - 1)
+        negative_mean = (logits.sum() - diagonal.sum()) / n_negatives
+        negatives_right = (logits < 0).sum() - (diagonal < 0).sum()
         return {
             "logit_pos": float(diagonal.mean()),
-            "logit_neg": float(off.mean()),
-            "accuracy": 0.5 * (float((diagonal > 0).float().mean()) + float((off < 0).float().mean())),
+            "logit_neg": float(negative_mean),
+            "accuracy": 0.5 * (float((diagonal > 0).float().mean()) + float(negatives_right) / n_negatives),
         }
 
 

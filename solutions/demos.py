@@ -15,18 +15,11 @@ import numpy as np
 
 # -- metrics ----------------------------------------------------------------------------------------------------------
 def weighted_pearson(x: np.ndarray, y: np.ndarray, weights: np.ndarray) -> float:
-    """Pearson correlation of ``x`` and ``y`` under the weights ``w`` (any shape, broadcast together, ``w >= 0``).
+    """Pearson correlation of ``x`` and ``y`` under the weights ``w`` (``gridworlds.metrics.weighted_pearson``):
+    ``cov_w(x, y) / sqrt(var_w(x) var_w(y))`` with ``E_w[z] = sum w z / sum w``; zero-weight entries are ignored."""
+    from gridworlds.metrics import weighted_pearson as pearson
 
-    ``corr = cov_w(x, y) / sqrt(var_w(x) var_w(y))`` with ``E_w[z] = sum w z / sum w``. Entries of zero weight are
-    ignored (even if ``x`` or ``y`` is infinite there).
-    """
-    x, y, w = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float), np.asarray(weights, float))
-    keep = w > 0
-    x, y, w = x[keep], y[keep], w[keep] / w[keep].sum()
-    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
-        raise ValueError("x and y must be finite wherever the weight is positive")
-    dx, dy = x - np.sum(w * x), y - np.sum(w * y)
-    return float(np.sum(w * dx * dy) / np.sqrt(np.sum(w * dx**2) * np.sum(w * dy**2)))
+    return pearson(x, y, weights)
 
 
 def evaluate_logits(logits: np.ndarray, M: np.ndarray, p_sa: np.ndarray) -> dict[str, float]:
@@ -79,7 +72,7 @@ def make_setup(
     layout: Any = "four_rooms",
     *,
     gamma: float = 0.9,
-    n_trajectories: int = 1000,
+    n_trajectories: int = 2000,
     length: int = 100,
     seed: int = 0,
     pi: np.ndarray | None = None,
