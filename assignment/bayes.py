@@ -86,12 +86,12 @@ def density_ratio(M: np.ndarray, p_sa: np.ndarray) -> np.ndarray:
     """
     M, p_sa = check_occupancy_and_data(M, p_sa)
     # TODO (Q2 density_ratio): fill in this block, then delete the raise below.
-    # R = M / m[None, None, :] with m = future_marginal(M, p_sa); handle m[g] == 0 as the docstring says
+    # Eq. 7: R = M / m[None, None, :] with m = future_marginal(M, p_sa); handle m[g] == 0 as the docstring says
     # (np.divide with where= and out=, then put inf where M > 0 and m == 0).
     raise NotImplementedError(
-        "Q2 density_ratio is not implemented yet. R = M / m[None, None, :] with m = future_marginal(M, p_sa);"
-        " handle m[g] == 0 as the docstring says (np.divide with where= and out=, then put inf where M > 0 "
-        "and m == 0)."
+        "Q2 density_ratio is not implemented yet. Eq. 7: R = M / m[None, None, :] with m = future_marginal(M,"
+        " p_sa); handle m[g] == 0 as the docstring says (np.divide with where= and out=, then put inf where M"
+        " > 0 and m == 0)."
     )
 
 
@@ -134,12 +134,13 @@ def expected_bce(logits: np.ndarray, M: np.ndarray, p_sa: np.ndarray) -> float:
     if np.any(np.isnan(logits)):
         raise ValueError("logits contain NaN")
     # TODO (Q2 expected_bce): fill in this block, then delete the raise below.
-    # weights of the two classes: w_pos = p_sa[:, :, None] * M and w_neg = p_sa[:, :, None] * m[None, None, :].
+    # minus Eq. 9 in expectation. Weights of the two classes: w_pos = p_sa[:, :, None] * M and w_neg = p_sa[:, :,
+    # None] * m[None, None, :].
     # -log C = softplus(-f) = np.logaddexp(0, -f) and -log(1 - C) = softplus(f). Sum w_pos * softplus(-f) +
     # w_neg * softplus(f) over the entries where each weight is > 0 (0 * inf would be nan). Return a float.
     raise NotImplementedError(
-        "Q2 expected_bce is not implemented yet. weights of the two classes: w_pos = p_sa[:, :, None] * M and"
-        " w_neg = p_sa[:, :, None] * m[None, None, :]. -log C = softplus(-f) = np.logaddexp(0, -f) and -log(1"
-        " - C) = softplus(f). Sum w_pos * softplus(-f) + w_neg * softplus(f) over the entries where each "
-        "weight is > 0 (0 * inf would be nan). Return a float."
+        "Q2 expected_bce is not implemented yet. minus Eq. 9 in expectation. Weights of the two classes: "
+        "w_pos = p_sa[:, :, None] * M and w_neg = p_sa[:, :, None] * m[None, None, :]. -log C = softplus(-f) "
+        "= np.logaddexp(0, -f) and -log(1 - C) = softplus(f). Sum w_pos * softplus(-f) + w_neg * softplus(f) "
+        "over the entries where each weight is > 0 (0 * inf would be nan). Return a float."
     )

@@ -63,16 +63,17 @@ def binary_nce_loss(logits: torch.Tensor) -> torch.Tensor:
     """
     logits = _check_square_logits(logits)
     # TODO (Q3 binary_nce_loss): fill in this block, then delete the raise below.
-    # positives are the diagonal (torch.diagonal), negatives the entries with i != j (mask with torch.eye, or
+    # minus Eq. 9 on a batch. Positives are the diagonal (torch.diagonal), negatives the entries with i != j (mask
+    # with torch.eye, or
     # sum over all entries minus the diagonal).
     # loss = mean(softplus(-diag)) + mean over the B(B-1) off-diagonal entries of softplus(L). Use F.softplus,
     # never log(sigmoid(.)) (it underflows). Average each class separately: the classes are weighted equally.
     raise NotImplementedError(
-        "Q3 binary_nce_loss is not implemented yet. positives are the diagonal (torch.diagonal), negatives "
-        "the entries with i != j (mask with torch.eye, or sum over all entries minus the diagonal). loss = "
-        "mean(softplus(-diag)) + mean over the B(B-1) off-diagonal entries of softplus(L). Use F.softplus, "
-        "never log(sigmoid(.)) (it underflows). Average each class separately: the classes are weighted "
-        "equally."
+        "Q3 binary_nce_loss is not implemented yet. minus Eq. 9 on a batch. Positives are the diagonal "
+        "(torch.diagonal), negatives the entries with i != j (mask with torch.eye, or sum over all entries "
+        "minus the diagonal). loss = mean(softplus(-diag)) + mean over the B(B-1) off-diagonal entries of "
+        "softplus(L). Use F.softplus, never log(sigmoid(.)) (it underflows). Average each class separately: "
+        "the classes are weighted equally."
     )
 
 
@@ -234,11 +235,13 @@ class Critic(nn.Module):
         # TODO (Q3 Critic.pairwise): fill in this block, then delete the raise below.
         # mlp: self._mlp_pairwise(self.encode_state_action(states, actions), self.encode_goal(goals)).
         # inner_product: L = phi(s, a) @ psi(g).T, (B, d) @ (d, B') -> (B, B').
-        # l2: L[i, j] = self.bias - ||phi_i - psi_j||^2, where ||x - y||^2 = |x|^2 - 2 x.y + |y|^2.
+        # l2 (Eq. 11 with the bias b): L[i, j] = self.bias - ||phi_i - psi_j||^2, where ||x - y||^2 = |x|^2 - 2
+        # x.y + |y|^2.
         raise NotImplementedError(
             "Q3 Critic.pairwise is not implemented yet. mlp: self._mlp_pairwise(self.encode_state_action(states, "
             "actions), self.encode_goal(goals)). inner_product: L = phi(s, a) @ psi(g).T, (B, d) @ (d, B') -> (B,"
-            " B'). l2: L[i, j] = self.bias - ||phi_i - psi_j||^2, where ||x - y||^2 = |x|^2 - 2 x.y + |y|^2."
+            " B'). l2 (Eq. 11 with the bias b): L[i, j] = self.bias - ||phi_i - psi_j||^2, where ||x - y||^2 = "
+            "|x|^2 - 2 x.y + |y|^2."
         )
 
     def forward(self, states: torch.Tensor, actions: torch.Tensor, goals: torch.Tensor) -> torch.Tensor:

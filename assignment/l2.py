@@ -54,14 +54,15 @@ def l2_logits(phi: Any, psi: Any, bias: float | Any = 0.0) -> Any:
             f"phi must be (B, d) and psi (B', d) with the same d, got {tuple(phi.shape)} and {tuple(psi.shape)}"
         )
     # TODO (Q5 l2_logits): fill in this block, then delete the raise below.
-    # ||x - y||^2 = |x|^2 - 2 x.y + |y|^2 gives all B * B' distances with one matrix product phi @ psi.T;
+    # Eq. 11 with a bias. ||x - y||^2 = |x|^2 - 2 x.y + |y|^2 gives all B * B' distances with one matrix product
+    # phi @ psi.T;
     # (phi**2).sum(1)[:, None] and (psi**2).sum(1)[None, :] broadcast. Clamp at 0 (np.maximum / .clamp_min).
     # Write it with operators that numpy and torch share (@, **, .sum(1), indexing) so one code serves both.
     raise NotImplementedError(
-        "Q5 l2_logits is not implemented yet. ||x - y||^2 = |x|^2 - 2 x.y + |y|^2 gives all B * B' distances "
-        "with one matrix product phi @ psi.T; (phi**2).sum(1)[:, None] and (psi**2).sum(1)[None, :] "
-        "broadcast. Clamp at 0 (np.maximum / .clamp_min). Write it with operators that numpy and torch share "
-        "(@, **, .sum(1), indexing) so one code serves both."
+        "Q5 l2_logits is not implemented yet. Eq. 11 with a bias. ||x - y||^2 = |x|^2 - 2 x.y + |y|^2 gives "
+        "all B * B' distances with one matrix product phi @ psi.T; (phi**2).sum(1)[:, None] and "
+        "(psi**2).sum(1)[None, :] broadcast. Clamp at 0 (np.maximum / .clamp_min). Write it with operators "
+        "that numpy and torch share (@, **, .sum(1), indexing) so one code serves both."
     )
 
 
@@ -87,14 +88,16 @@ def greedy_action_in_representation(phi_sa: Any, psi_g: Any) -> Any:
             f"got {phi_np.shape} and {psi_np.shape}"
         )
     # TODO (Q5 greedy_action_in_representation): fill in this block, then delete the raise below.
-    # squared distances d2[s, a, g] = ||phi_sa[s, a] - psi_g[g]||^2, shape (S, A, G) (l2_logits on the
+    # Sec. 3.2, actor: the argmax of Eq. 11's logit is the nearest phi. Squared distances d2[s, a, g] =
+    # ||phi_sa[s, a] - psi_g[g]||^2, shape (S, A, G) (l2_logits on the
     # (S * A, d) reshaped phi gives -d2); the answer is np.argmin over the action axis (first minimum wins).
     # Return an int for the single-state form and the (S, G) int64 array otherwise.
     raise NotImplementedError(
-        "Q5 greedy_action_in_representation is not implemented yet. squared distances d2[s, a, g] = "
-        "||phi_sa[s, a] - psi_g[g]||^2, shape (S, A, G) (l2_logits on the (S * A, d) reshaped phi gives -d2);"
-        " the answer is np.argmin over the action axis (first minimum wins). Return an int for the "
-        "single-state form and the (S, G) int64 array otherwise."
+        "Q5 greedy_action_in_representation is not implemented yet. Sec. 3.2, actor: the argmax of Eq. 11's "
+        "logit is the nearest phi. Squared distances d2[s, a, g] = ||phi_sa[s, a] - psi_g[g]||^2, shape (S, "
+        "A, G) (l2_logits on the (S * A, d) reshaped phi gives -d2); the answer is np.argmin over the action "
+        "axis (first minimum wins). Return an int for the single-state form and the (S, G) int64 array "
+        "otherwise."
     )
 
 
@@ -109,10 +112,11 @@ def interpolate(psi_start: Any, psi_goal: Any, n_waypoints: int) -> np.ndarray:
     if isinstance(n_waypoints, bool) or not isinstance(n_waypoints, (int, np.integer)) or n_waypoints < 2:
         raise ValueError(f"n_waypoints must be an integer >= 2 (both endpoints), got {n_waypoints!r}")
     # TODO (Q5 interpolate): fill in this block, then delete the raise below.
-    # alpha = np.linspace(0, 1, n_waypoints)[:, None]; points = (1 - alpha) * start + alpha * goal, (n, d).
+    # Sec. 3.2, interpolation. alpha = np.linspace(0, 1, n_waypoints)[:, None]; points = (1 - alpha) * start +
+    # alpha * goal, (n, d).
     raise NotImplementedError(
-        "Q5 interpolate is not implemented yet. alpha = np.linspace(0, 1, n_waypoints)[:, None]; points = (1 "
-        "- alpha) * start + alpha * goal, (n, d)."
+        "Q5 interpolate is not implemented yet. Sec. 3.2, interpolation. alpha = np.linspace(0, 1, "
+        "n_waypoints)[:, None]; points = (1 - alpha) * start + alpha * goal, (n, d)."
     )
 
 

@@ -58,12 +58,14 @@ def greedy_policy(values: np.ndarray, tie_tolerance: float = 0.0) -> np.ndarray:
     if tie_tolerance < 0:
         raise ValueError(f"tie_tolerance must be >= 0, got {tie_tolerance}")
     # TODO (Q4 greedy_policy): fill in this block, then delete the raise below.
-    # the best value per (s, g) is values.max(axis=1, keepdims=True); the answer is the first action whose value
+    # step 3 of Sec. 3.1 (Eq. 8: any table with the same argmax works). The best value per (s, g) is
+    # values.max(axis=1, keepdims=True); the answer is the first action whose value
     # is >= best - tie_tolerance. np.argmax of a boolean array returns the first True. Shape (S, G), int64.
     raise NotImplementedError(
-        "Q4 greedy_policy is not implemented yet. the best value per (s, g) is values.max(axis=1, "
-        "keepdims=True); the answer is the first action whose value is >= best - tie_tolerance. np.argmax of "
-        "a boolean array returns the first True. Shape (S, G), int64."
+        "Q4 greedy_policy is not implemented yet. step 3 of Sec. 3.1 (Eq. 8: any table with the same argmax "
+        "works). The best value per (s, g) is values.max(axis=1, keepdims=True); the answer is the first "
+        "action whose value is >= best - tie_tolerance. np.argmax of a boolean array returns the first True. "
+        "Shape (S, G), int64."
     )
 
 

@@ -45,9 +45,10 @@ def goal_set_rewards(n_states: int, goal_states: Any) -> np.ndarray:
     """Indicator reward of a set of goal states: ``r[x] = 1`` if ``x`` is in ``goal_states``, else 0; ``(S,)``."""
     goal_states = _state_list(goal_states, n_states, "goal_states")
     # TODO (Q6 goal_set_rewards): fill in this block, then delete the raise below.
-    # np.zeros(n_states) with 1.0 at the goal states.
+    # Sec. 4, a collection of good states: np.zeros(n_states) with 1.0 at the goal states.
     raise NotImplementedError(
-        "Q6 goal_set_rewards is not implemented yet. np.zeros(n_states) with 1.0 at the goal states."
+        "Q6 goal_set_rewards is not implemented yet. Sec. 4, a collection of good states: np.zeros(n_states) "
+        "with 1.0 at the goal states."
     )
 
 
@@ -62,10 +63,11 @@ def outcome_rewards(n_states: int, good_states: Any, bad_states: Any) -> np.ndar
     if both.size:
         raise ValueError(f"states {both.tolist()} are listed as both good and bad")
     # TODO (Q6 outcome_rewards): fill in this block, then delete the raise below.
-    # start from zeros, put +1.0 at the good states and -1.0 at the bad ones.
+    # Sec. 4, good (r = +1) and bad (r = -1) states: start from zeros, put +1.0 at the good states and -1.0 at the
+    # bad ones.
     raise NotImplementedError(
-        "Q6 outcome_rewards is not implemented yet. start from zeros, put +1.0 at the good states and -1.0 at"
-        " the bad ones."
+        "Q6 outcome_rewards is not implemented yet. Sec. 4, good (r = +1) and bad (r = -1) states: start from"
+        " zeros, put +1.0 at the good states and -1.0 at the bad ones."
     )
 
 
@@ -97,12 +99,13 @@ def q_from_samples(logits: Any, rewards: Any, weights: Any = None) -> np.ndarray
         if weights.shape != rewards.shape or np.any(weights < 0) or weights.sum() <= 0:
             raise ValueError(f"weights must be (K,) = {rewards.shape}, non-negative with a positive sum")
     # TODO (Q6 q_from_samples): fill in this block, then delete the raise below.
-    # exp(logits) estimates the ratio R(s, a, x_k) (Eq. 15); multiply by rewards (broadcast over the last axis)
+    # Eq. 16: exp(logits) estimates the ratio R(s, a, x_k) (Eq. 15); multiply by rewards (broadcast over the last
+    # axis)
     # and average over k: a plain mean when weights is None, else sum_k w_k (...) / sum_k w_k.
     raise NotImplementedError(
-        "Q6 q_from_samples is not implemented yet. exp(logits) estimates the ratio R(s, a, x_k) (Eq. 15); "
-        "multiply by rewards (broadcast over the last axis) and average over k: a plain mean when weights is "
-        "None, else sum_k w_k (...) / sum_k w_k."
+        "Q6 q_from_samples is not implemented yet. Eq. 16: exp(logits) estimates the ratio R(s, a, x_k) (Eq. "
+        "15); multiply by rewards (broadcast over the last axis) and average over k: a plain mean when "
+        "weights is None, else sum_k w_k (...) / sum_k w_k."
     )
 
 

@@ -106,13 +106,13 @@ def sample_future_offsets(gamma: float, size: int, rng: np.random.Generator) -> 
     size = _check_count(size, "size")
     rng = _check_rng(rng)
     # TODO (Q1 sample_future_offsets): fill in this block, then delete the raise below.
-    # Delta is geometric with success probability 1 - gamma on {1, 2, ...}:
+    # Eq. 5 read as sampling: Delta is geometric with success probability 1 - gamma on {1, 2, ...}:
     # Pr(Delta = k) = (1 - gamma) gamma^(k - 1).
     # numpy's Generator has a sampler for exactly this support; return an int64 array of shape (size,).
     raise NotImplementedError(
-        "Q1 sample_future_offsets is not implemented yet. Delta is geometric with success probability 1 - "
-        "gamma on {1, 2, ...}: Pr(Delta = k) = (1 - gamma) gamma^(k - 1). numpy's Generator has a sampler for"
-        " exactly this support; return an int64 array of shape (size,)."
+        "Q1 sample_future_offsets is not implemented yet. Eq. 5 read as sampling: Delta is geometric with "
+        "success probability 1 - gamma on {1, 2, ...}: Pr(Delta = k) = (1 - gamma) gamma^(k - 1). numpy's "
+        "Generator has a sampler for exactly this support; return an int64 array of shape (size,)."
     )
 
 
@@ -148,16 +148,17 @@ def sample_positive_pairs(
     rng = _check_rng(rng)
     n_trajectories, horizon = actions.shape
     # TODO (Q1 sample_positive_pairs): fill in this block, then delete the raise below.
-    # 1. Delta = sample_future_offsets(gamma, batch_size, rng); while some Delta > T (= actions.shape[1]),
+    # these are Eq. 9's positives. 1. Delta = sample_future_offsets(gamma, batch_size, rng); while some
+    # Delta > T (= actions.shape[1]),
     #    redraw those entries with sample_future_offsets (a loop over rounds, not over samples).
     # 2. i = rng.integers(n, size=batch_size); t = rng.integers(0, T - Delta + 1) (uniform on 0..T - Delta).
     # 3. return states[i, t], actions[i, t], states[i, t + Delta], each (batch_size,) int64.
     raise NotImplementedError(
-        "Q1 sample_positive_pairs is not implemented yet. 1. Delta = sample_future_offsets(gamma, batch_size,"
-        " rng); while some Delta > T (= actions.shape[1]), redraw those entries with sample_future_offsets (a"
-        " loop over rounds, not over samples). 2. i = rng.integers(n, size=batch_size); t = rng.integers(0, T"
-        " - Delta + 1) (uniform on 0..T - Delta). 3. return states[i, t], actions[i, t], states[i, t + "
-        "Delta], each (batch_size,) int64."
+        "Q1 sample_positive_pairs is not implemented yet. these are Eq. 9's positives. 1. Delta = "
+        "sample_future_offsets(gamma, batch_size, rng); while some Delta > T (= actions.shape[1]), redraw "
+        "those entries with sample_future_offsets (a loop over rounds, not over samples). 2. i = "
+        "rng.integers(n, size=batch_size); t = rng.integers(0, T - Delta + 1) (uniform on 0..T - Delta). 3. "
+        "return states[i, t], actions[i, t], states[i, t + Delta], each (batch_size,) int64."
     )
 
 
@@ -224,16 +225,17 @@ def monte_carlo_occupancy(
     rng = _check_rng(rng)
     S, A, _ = P.shape
     # TODO (Q1 monte_carlo_occupancy): fill in this block, then delete the raise below.
-    # make S * A * n_samples chains with start pairs (s, a) = np.repeat over the flat index s * A + a.
+    # Eq. 5 by simulation. Make S * A * n_samples chains with start pairs (s, a) = np.repeat over the flat index s
+    # * A + a.
     # sample Delta with sample_future_offsets; the first step uses P[s, a], later steps use
     # P_pi[s, x] = sum_a pi[s, a] P[s, a, x]. Sample a categorical row-wise by comparing one uniform per chain
     # with the cumulative sums of its row. Step only the chains whose Delta is not used up; then count the
     # futures per (s, a) (bincount) and divide by n_samples.
     raise NotImplementedError(
-        "Q1 monte_carlo_occupancy is not implemented yet. make S * A * n_samples chains with start pairs (s, "
-        "a) = np.repeat over the flat index s * A + a. sample Delta with sample_future_offsets; the first "
-        "step uses P[s, a], later steps use P_pi[s, x] = sum_a pi[s, a] P[s, a, x]. Sample a categorical "
-        "row-wise by comparing one uniform per chain with the cumulative sums of its row. Step only the "
-        "chains whose Delta is not used up; then count the futures per (s, a) (bincount) and divide by "
-        "n_samples."
+        "Q1 monte_carlo_occupancy is not implemented yet. Eq. 5 by simulation. Make S * A * n_samples chains "
+        "with start pairs (s, a) = np.repeat over the flat index s * A + a. sample Delta with "
+        "sample_future_offsets; the first step uses P[s, a], later steps use P_pi[s, x] = sum_a pi[s, a] P[s,"
+        " a, x]. Sample a categorical row-wise by comparing one uniform per chain with the cumulative sums of"
+        " its row. Step only the chains whose Delta is not used up; then count the futures per (s, a) "
+        "(bincount) and divide by n_samples."
     )

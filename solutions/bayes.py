@@ -79,7 +79,7 @@ def density_ratio(M: np.ndarray, p_sa: np.ndarray) -> np.ndarray:
     """
     M, p_sa = check_occupancy_and_data(M, p_sa)
     # BEGIN SOLUTION
-    # hint: R = M / m[None, None, :] with m = future_marginal(M, p_sa); handle m[g] == 0 as the docstring says
+    # hint: Eq. 7: R = M / m[None, None, :] with m = future_marginal(M, p_sa); handle m[g] == 0 as the docstring says
     # hint: (np.divide with where= and out=, then put inf where M > 0 and m == 0).
     m = future_marginal(M, p_sa)
     R = np.divide(M, m[None, None, :], out=np.zeros_like(M), where=m[None, None, :] > 0)
@@ -127,7 +127,8 @@ def expected_bce(logits: np.ndarray, M: np.ndarray, p_sa: np.ndarray) -> float:
     if np.any(np.isnan(logits)):
         raise ValueError("logits contain NaN")
     # BEGIN SOLUTION
-    # hint: weights of the two classes: w_pos = p_sa[:, :, None] * M and w_neg = p_sa[:, :, None] * m[None, None, :].
+    # hint: minus Eq. 9 in expectation. Weights of the two classes: w_pos = p_sa[:, :, None] * M and w_neg = p_sa[:, :,
+    # hint: None] * m[None, None, :].
     # hint: -log C = softplus(-f) = np.logaddexp(0, -f) and -log(1 - C) = softplus(f). Sum w_pos * softplus(-f) +
     # hint: w_neg * softplus(f) over the entries where each weight is > 0 (0 * inf would be nan). Return a float.
     m = future_marginal(M, p_sa)

@@ -59,7 +59,8 @@ def binary_nce_loss(logits: torch.Tensor) -> torch.Tensor:
     """
     logits = _check_square_logits(logits)
     # BEGIN SOLUTION
-    # hint: positives are the diagonal (torch.diagonal), negatives the entries with i != j (mask with torch.eye, or
+    # hint: minus Eq. 9 on a batch. Positives are the diagonal (torch.diagonal), negatives the entries with i != j (mask
+    # hint: with torch.eye, or
     # hint: sum over all entries minus the diagonal).
     # hint: loss = mean(softplus(-diag)) + mean over the B(B-1) off-diagonal entries of softplus(L). Use F.softplus,
     # hint: never log(sigmoid(.)) (it underflows). Average each class separately: the classes are weighted equally.
@@ -232,7 +233,8 @@ class Critic(nn.Module):
         # BEGIN SOLUTION
         # hint: mlp: self._mlp_pairwise(self.encode_state_action(states, actions), self.encode_goal(goals)).
         # hint: inner_product: L = phi(s, a) @ psi(g).T, (B, d) @ (d, B') -> (B, B').
-        # hint: l2: L[i, j] = self.bias - ||phi_i - psi_j||^2, where ||x - y||^2 = |x|^2 - 2 x.y + |y|^2.
+        # hint: l2 (Eq. 11 with the bias b): L[i, j] = self.bias - ||phi_i - psi_j||^2, where ||x - y||^2 = |x|^2 - 2
+        # hint: x.y + |y|^2.
         if self.parametrisation == "mlp":
             return self._mlp_pairwise(self.encode_state_action(states, actions), self.encode_goal(goals))
         phi, psi = self.phi(states, actions), self.psi(goals)

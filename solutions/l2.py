@@ -50,7 +50,8 @@ def l2_logits(phi: Any, psi: Any, bias: float | Any = 0.0) -> Any:
             f"phi must be (B, d) and psi (B', d) with the same d, got {tuple(phi.shape)} and {tuple(psi.shape)}"
         )
     # BEGIN SOLUTION
-    # hint: ||x - y||^2 = |x|^2 - 2 x.y + |y|^2 gives all B * B' distances with one matrix product phi @ psi.T;
+    # hint: Eq. 11 with a bias. ||x - y||^2 = |x|^2 - 2 x.y + |y|^2 gives all B * B' distances with one matrix product
+    # hint: phi @ psi.T;
     # hint: (phi**2).sum(1)[:, None] and (psi**2).sum(1)[None, :] broadcast. Clamp at 0 (np.maximum / .clamp_min).
     # hint: Write it with operators that numpy and torch share (@, **, .sum(1), indexing) so one code serves both.
     squared = (phi**2).sum(1)[:, None] - 2.0 * (phi @ psi.T) + (psi**2).sum(1)[None, :]
@@ -81,7 +82,8 @@ def greedy_action_in_representation(phi_sa: Any, psi_g: Any) -> Any:
             f"got {phi_np.shape} and {psi_np.shape}"
         )
     # BEGIN SOLUTION
-    # hint: squared distances d2[s, a, g] = ||phi_sa[s, a] - psi_g[g]||^2, shape (S, A, G) (l2_logits on the
+    # hint: Sec. 3.2, actor: the argmax of Eq. 11's logit is the nearest phi. Squared distances d2[s, a, g] =
+    # hint: ||phi_sa[s, a] - psi_g[g]||^2, shape (S, A, G) (l2_logits on the
     # hint: (S * A, d) reshaped phi gives -d2); the answer is np.argmin over the action axis (first minimum wins).
     # hint: Return an int for the single-state form and the (S, G) int64 array otherwise.
     S, A, d = phi_np.shape
@@ -102,7 +104,8 @@ def interpolate(psi_start: Any, psi_goal: Any, n_waypoints: int) -> np.ndarray:
     if isinstance(n_waypoints, bool) or not isinstance(n_waypoints, (int, np.integer)) or n_waypoints < 2:
         raise ValueError(f"n_waypoints must be an integer >= 2 (both endpoints), got {n_waypoints!r}")
     # BEGIN SOLUTION
-    # hint: alpha = np.linspace(0, 1, n_waypoints)[:, None]; points = (1 - alpha) * start + alpha * goal, (n, d).
+    # hint: Sec. 3.2, interpolation. alpha = np.linspace(0, 1, n_waypoints)[:, None]; points = (1 - alpha) * start +
+    # hint: alpha * goal, (n, d).
     alpha = np.linspace(0.0, 1.0, n_waypoints)[:, None]
     return (1.0 - alpha) * start[None, :] + alpha * goal[None, :]
     # END SOLUTION

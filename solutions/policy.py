@@ -54,7 +54,8 @@ def greedy_policy(values: np.ndarray, tie_tolerance: float = 0.0) -> np.ndarray:
     if tie_tolerance < 0:
         raise ValueError(f"tie_tolerance must be >= 0, got {tie_tolerance}")
     # BEGIN SOLUTION
-    # hint: the best value per (s, g) is values.max(axis=1, keepdims=True); the answer is the first action whose value
+    # hint: step 3 of Sec. 3.1 (Eq. 8: any table with the same argmax works). The best value per (s, g) is
+    # hint: values.max(axis=1, keepdims=True); the answer is the first action whose value
     # hint: is >= best - tie_tolerance. np.argmax of a boolean array returns the first True. Shape (S, G), int64.
     best = values.max(axis=1, keepdims=True)
     return np.argmax(values >= best - tie_tolerance, axis=1).astype(np.int64)

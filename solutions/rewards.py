@@ -41,7 +41,7 @@ def goal_set_rewards(n_states: int, goal_states: Any) -> np.ndarray:
     """Indicator reward of a set of goal states: ``r[x] = 1`` if ``x`` is in ``goal_states``, else 0; ``(S,)``."""
     goal_states = _state_list(goal_states, n_states, "goal_states")
     # BEGIN SOLUTION
-    # hint: np.zeros(n_states) with 1.0 at the goal states.
+    # hint: Sec. 4, a collection of good states: np.zeros(n_states) with 1.0 at the goal states.
     r = np.zeros(n_states)
     r[goal_states] = 1.0
     return r
@@ -59,7 +59,8 @@ def outcome_rewards(n_states: int, good_states: Any, bad_states: Any) -> np.ndar
     if both.size:
         raise ValueError(f"states {both.tolist()} are listed as both good and bad")
     # BEGIN SOLUTION
-    # hint: start from zeros, put +1.0 at the good states and -1.0 at the bad ones.
+    # hint: Sec. 4, good (r = +1) and bad (r = -1) states: start from zeros, put +1.0 at the good states and -1.0 at the
+    # hint: bad ones.
     r = np.zeros(n_states)
     r[good] = 1.0
     r[bad] = -1.0
@@ -95,7 +96,8 @@ def q_from_samples(logits: Any, rewards: Any, weights: Any = None) -> np.ndarray
         if weights.shape != rewards.shape or np.any(weights < 0) or weights.sum() <= 0:
             raise ValueError(f"weights must be (K,) = {rewards.shape}, non-negative with a positive sum")
     # BEGIN SOLUTION
-    # hint: exp(logits) estimates the ratio R(s, a, x_k) (Eq. 15); multiply by rewards (broadcast over the last axis)
+    # hint: Eq. 16: exp(logits) estimates the ratio R(s, a, x_k) (Eq. 15); multiply by rewards (broadcast over the last
+    # hint: axis)
     # hint: and average over k: a plain mean when weights is None, else sum_k w_k (...) / sum_k w_k.
     terms = np.exp(logits) * rewards
     if weights is None:

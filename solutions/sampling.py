@@ -102,7 +102,7 @@ def sample_future_offsets(gamma: float, size: int, rng: np.random.Generator) -> 
     size = _check_count(size, "size")
     rng = _check_rng(rng)
     # BEGIN SOLUTION
-    # hint: Delta is geometric with success probability 1 - gamma on {1, 2, ...}:
+    # hint: Eq. 5 read as sampling: Delta is geometric with success probability 1 - gamma on {1, 2, ...}:
     # hint: Pr(Delta = k) = (1 - gamma) gamma^(k - 1).
     # hint: numpy's Generator has a sampler for exactly this support; return an int64 array of shape (size,).
     return rng.geometric(1.0 - gamma, size=size).astype(np.int64)
@@ -141,7 +141,8 @@ def sample_positive_pairs(
     rng = _check_rng(rng)
     n_trajectories, horizon = actions.shape
     # BEGIN SOLUTION
-    # hint: 1. Delta = sample_future_offsets(gamma, batch_size, rng); while some Delta > T (= actions.shape[1]),
+    # hint: these are Eq. 9's positives. 1. Delta = sample_future_offsets(gamma, batch_size, rng); while some
+    # hint: Delta > T (= actions.shape[1]),
     # hint:    redraw those entries with sample_future_offsets (a loop over rounds, not over samples).
     # hint: 2. i = rng.integers(n, size=batch_size); t = rng.integers(0, T - Delta + 1) (uniform on 0..T - Delta).
     # hint: 3. return states[i, t], actions[i, t], states[i, t + Delta], each (batch_size,) int64.
@@ -224,7 +225,8 @@ def monte_carlo_occupancy(
     rng = _check_rng(rng)
     S, A, _ = P.shape
     # BEGIN SOLUTION
-    # hint: make S * A * n_samples chains with start pairs (s, a) = np.repeat over the flat index s * A + a.
+    # hint: Eq. 5 by simulation. Make S * A * n_samples chains with start pairs (s, a) = np.repeat over the flat index s
+    # hint: * A + a.
     # hint: sample Delta with sample_future_offsets; the first step uses P[s, a], later steps use
     # hint: P_pi[s, x] = sum_a pi[s, a] P[s, a, x]. Sample a categorical row-wise by comparing one uniform per chain
     # hint: with the cumulative sums of its row. Step only the chains whose Delta is not used up; then count the
