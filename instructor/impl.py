@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib
+import importlib.util
 import sys
 from pathlib import Path
 from types import ModuleType
@@ -12,9 +13,12 @@ def load_module(impl: str, module: str) -> ModuleType:
     """Import ``module`` (e.g. ``"critic"``) of the implementation ``impl``.
 
     ``impl`` is an importable package name or a directory holding the student's files (``critic.py``, ...). A
-    directory is loaded *as a package* (named after a hash-free alias) so that the files' relative imports work.
+    directory is loaded *as a package* (under an alias made from its path) so that the files' relative imports work.
     """
     path = Path(impl)
+    if all(part.isidentifier() for part in impl.split(".")) and importlib.util.find_spec(impl.split(".")[0]):
+        # An importable package name wins over a directory of the same name (e.g. ./solutions from the repo root).
+        return importlib.import_module(f"{impl}.{module}")
     if path.is_dir():
         if not (path / f"{module}.py").exists():
             raise ImportError(f"{impl!r} has no {module}.py")
