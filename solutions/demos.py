@@ -416,3 +416,37 @@ def q_estimator_demo(
         "variance_ratio": np.asarray(variance_ratio),
         "exact_q": exact_q,
     }
+
+
+def infonce_training_demo(
+    setup: Setup | None = None,
+    parametrisation: str = "inner_product",
+    penalties: tuple[float, ...] = (0.0, 0.1),
+    preset: str = "default",
+    seed: int = 0,
+) -> dict[float, dict[str, float]]:
+    """Train with InfoNCE with and without the logsumexp penalty and compare each critic with ``log R``.
+
+    Without the penalty the per-``(s, a)`` constant is free: the logits drift away from ``log R`` (large
+    ``excess_loss`` and ``mean_abs_error``) and the greedy actions agree less often with those of ``log R``. With it
+    the critic is pinned to ``log R`` (module ``critic``, ``infonce_loss``). Returns
+    ``{penalty: evaluate_logits(...)}`` (see ``evaluate_logits``).
+    """
+    from .critic import train_critic
+
+    if setup is None:
+        setup = make_setup()
+    results = {}
+    for penalty in penalties:
+        critic, _ = train_critic(
+            setup.dataset,
+            gamma=setup.gamma,
+            parametrisation=parametrisation,
+            loss="infonce",
+            logsumexp_penalty=penalty,
+            preset=preset,
+            seed=seed,
+            progress=False,
+        )
+        results[penalty] = evaluate_logits(critic.logit_table(), setup.M, setup.p_sa)
+    return results
