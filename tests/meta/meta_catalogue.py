@@ -301,6 +301,45 @@ def binary_nce_loss(logits):
 """
         },
     ),
+    M(
+        "q3-l2-without-bias",
+        "q3",
+        "critic",
+        "l2 critic without the learned bias b (lecture Eq. 11 as printed)",
+        {
+            "Critic.pairwise": """
+def pairwise(self, states, actions, goals):
+    if self.parametrisation == "mlp":
+        return self._mlp_pairwise(self.encode_state_action(states, actions), self.encode_goal(goals))
+    phi, psi = self.phi(states, actions), self.psi(goals)
+    if self.parametrisation == "inner_product":
+        return phi @ psi.T
+    return -((phi[:, None, :] - psi[None, :, :]) ** 2).sum(-1)
+""",
+            "Critic.forward": """
+def forward(self, states, actions, goals):
+    if self.parametrisation == "mlp":
+        x = torch.cat([self.encode_state_action(states, actions), self.encode_goal(goals)], dim=1)
+        return self.net(x).squeeze(-1)
+    phi, psi = self.phi(states, actions), self.psi(goals)
+    if self.parametrisation == "inner_product":
+        return (phi * psi).sum(dim=1)
+    return -((phi - psi) ** 2).sum(dim=1)
+""",
+        },
+    ),
+    M(
+        "q1-global-rng",
+        "q1",
+        "sampling",
+        "offsets drawn from numpy's global RNG instead of the rng argument",
+        {
+            "sample_future_offsets": """
+def sample_future_offsets(gamma, size, rng):
+    return np.random.geometric(1.0 - gamma, size=size).astype(np.int64)
+"""
+        },
+    ),
     # -- Q4 ---------------------------------------------------------------------------------------------------------
     M(
         "q4-argmin",

@@ -37,6 +37,17 @@ def test_q1_offsets_shape_dtype_support(student):
             got=f"minimum {out.min()} ({int((out < 1).sum())} entries below 1); first entries {out[:8].tolist()}",
             hint="numpy's geometric sampler already starts at 1; do not subtract 1",
         )
+    again = student.call("sample_future_offsets", 0.9, 1000, rng(0), shown=shown)
+    other = student.call("sample_future_offsets", 0.9, 1000, rng(5), shown=shown.replace("(0)", "(5)"))
+    if not (isinstance(again, np.ndarray) and np.array_equal(again, out)) or (
+        isinstance(other, np.ndarray) and np.array_equal(other, out)
+    ):
+        raise fb.fail(
+            f"{shown} called twice, and once with default_rng(5)",
+            expected="the same offsets for the same rng seed, different ones for another seed",
+            got="offsets that do not depend on the rng passed in",
+            hint="draw from the rng argument (rng.geometric), not from np.random's global state",
+        )
     shown0 = "sample_future_offsets(gamma=0.0, size=50, rng=np.random.default_rng(1))"
     out0 = fb.array(
         student.call("sample_future_offsets", 0.0, 50, rng(1), shown=shown0),
