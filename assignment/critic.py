@@ -130,8 +130,8 @@ class Critic(nn.Module):
         parametrisation: ``"mlp"``, ``"inner_product"`` or ``"l2"`` (module docstring).
         repr_dim: ``d``, the dimension of ``phi(s, a)`` and ``psi(g)`` (unused by ``mlp``).
         hidden: width of the hidden layers.
-        n_hidden: number of hidden layers of each network (``mlp``: the critic network; otherwise ``phi`` and ``psi``
-            each). ``0`` makes ``phi`` and ``psi`` linear in the one-hot input, i.e. embedding tables.
+        n_hidden: number of hidden layers of each network (``mlp``: the critic network, at least 1; otherwise ``phi``
+            and ``psi`` each). ``0`` makes ``phi`` and ``psi`` linear in the one-hot input, i.e. embedding tables.
 
     Attributes (given): ``net`` (``mlp``: input ``S + A + S``, output 1), ``phi_net`` (input ``S + A``, output ``d``),
     ``psi_net`` (input ``S``, output ``d``), ``bias`` (``l2``: the scalar ``b``, a parameter initialised to 0).
@@ -161,12 +161,14 @@ class Critic(nn.Module):
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
         if isinstance(n_hidden, bool) or not isinstance(n_hidden, (int, np.integer)) or n_hidden < 0:
             raise ValueError(f"n_hidden must be a non-negative integer, got {n_hidden!r}")
+        if parametrisation == "mlp" and n_hidden < 1:
+            raise ValueError("the mlp critic needs n_hidden >= 1 (without a hidden layer s, a and g cannot interact)")
         self.n_states, self.n_actions = int(n_states), int(n_actions)
         self.parametrisation = parametrisation
         self.repr_dim, self.hidden, self.n_hidden = int(repr_dim), int(hidden), int(n_hidden)
         S, A, d, h = self.n_states, self.n_actions, self.repr_dim, self.hidden
         if parametrisation == "mlp":
-            self.net = _mlp([S + A + S] + [h] * max(1, self.n_hidden) + [1])
+            self.net = _mlp([S + A + S] + [h] * self.n_hidden + [1])
         else:
             self.phi_net = _mlp([S + A] + [h] * self.n_hidden + [d])
             self.psi_net = _mlp([S] + [h] * self.n_hidden + [d])
@@ -283,7 +285,7 @@ class TrainingConfig:
 #: Defaults per parametrisation, chosen to meet the Pearson >= 0.95 and excess loss <= 5% targets on four_rooms
 #: (gamma = 0.9, uniform data policy) within 30 s on one thread.
 DEFAULT_CONFIGS: dict[str, TrainingConfig] = {
-    "mlp": TrainingConfig(n_steps=4000, batch_size=64, lr=3e-3, hidden=256, n_hidden=1),
+    "mlp": TrainingConfig(n_steps=3000, batch_size=64, lr=3e-3, hidden=256, n_hidden=1),
     "inner_product": TrainingConfig(n_steps=3000, batch_size=256, lr=3e-3, repr_dim=64, hidden=256, n_hidden=1),
     "l2": TrainingConfig(n_steps=3000, batch_size=256, lr=3e-3, repr_dim=64, hidden=256, n_hidden=1),
 }

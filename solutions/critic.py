@@ -288,7 +288,7 @@ class TrainingConfig:
 #: Defaults per parametrisation, chosen to meet the Pearson >= 0.95 and excess loss <= 5% targets on four_rooms
 #: (gamma = 0.9, uniform data policy) within 30 s on one thread.
 DEFAULT_CONFIGS: dict[str, TrainingConfig] = {
-    "mlp": TrainingConfig(n_steps=4000, batch_size=64, lr=3e-3, hidden=256, n_hidden=1),
+    "mlp": TrainingConfig(n_steps=3000, batch_size=64, lr=3e-3, hidden=256, n_hidden=1),
     "inner_product": TrainingConfig(n_steps=3000, batch_size=256, lr=3e-3, repr_dim=64, hidden=256, n_hidden=1),
     "l2": TrainingConfig(n_steps=3000, batch_size=256, lr=3e-3, repr_dim=64, hidden=256, n_hidden=1),
 }
