@@ -237,14 +237,15 @@ def test_q3_critic_l2_consistent(student):
     _critic(student, "l2")
 
 
-#: Training setups and pass margins. Reference values measured on the solution (see the grader's notes):
-#: mlp corr 0.973, offset -0.03, excess 0.0096; inner_product 0.965, -0.02, 0.012; l2 0.929, -0.16, 0.037.
+#: Training setups and pass margins. Measured on the reference solution over seeds 0-5 (see tests/GRADER_NOTES.md):
+#: mlp corr >= 0.959, |offset| <= 0.04, excess <= 0.019; inner_product >= 0.962, <= 0.05, <= 0.014;
+#: l2 >= 0.960, <= 0.14, <= 0.021. Each threshold leaves a margin of 2.4x or more (in 1 - corr, |offset|, excess) on the worst seed.
 TRAIN_TARGETS = {
-    "mlp": dict(kwargs=dict(n_steps=300, batch_size=64, lr=3e-3, hidden=64), corr=0.90, offset=0.5, excess=0.04),
+    "mlp": dict(kwargs=dict(n_steps=300, batch_size=64, lr=3e-3, hidden=64), corr=0.90, offset=0.5, excess=0.05),
     "inner_product": dict(
         kwargs=dict(n_steps=300, batch_size=64, lr=1e-2, hidden=64), corr=0.90, offset=0.5, excess=0.04
     ),
-    "l2": dict(kwargs=dict(n_steps=400, batch_size=64, lr=2e-2, hidden=64), corr=0.85, offset=0.6, excess=0.10),
+    "l2": dict(kwargs=dict(n_steps=500, batch_size=128, lr=1e-2, hidden=64), corr=0.90, offset=0.5, excess=0.06),
 }
 GAMMA = 0.7
 
