@@ -27,7 +27,6 @@ import matplotlib  # noqa: E402
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-import torch  # noqa: E402
 
 import gridworlds  # noqa: E402
 from gridworlds import exact, plotting  # noqa: E402
@@ -108,9 +107,11 @@ def figure_occupancy(out_dir: Path) -> Path:
 
 
 # -- Figure 2: the classifier -----------------------------------------------------------------------------------------
-def _fit_shift(loss_fn: Callable[[torch.Tensor], torch.Tensor], batches: list[torch.Tensor]) -> float:
+def _fit_shift(loss_fn: Callable, batches: list) -> float:
     """The scalar ``delta`` minimising the mean of ``loss_fn(L + delta)`` over the batches (Newton on a convex 1-D
     function, derivatives by autograd)."""
+    import torch
+
     delta = torch.zeros((), dtype=torch.float64, requires_grad=True)
     for _ in range(30):
         value = torch.stack([loss_fn(L + delta) for L in batches]).mean()
@@ -124,13 +125,17 @@ def _fit_shift(loss_fn: Callable[[torch.Tensor], torch.Tensor], batches: list[to
     return float(delta.detach())
 
 
-def plain_mean_bce(logits: torch.Tensor) -> torch.Tensor:
+def plain_mean_bce(logits):
     """The common bug: binary cross-entropy with identity labels averaged over all ``B^2`` entries."""
+    import torch
+
     labels = torch.eye(logits.shape[0], dtype=logits.dtype)
     return torch.nn.functional.binary_cross_entropy_with_logits(logits, labels)
 
 
 def figure_classifier(out_dir: Path) -> Path:
+    import torch
+
     from solutions.bayes import density_ratio
     from solutions.critic import binary_nce_loss
     from solutions.sampling import sample_positive_pairs
@@ -226,6 +231,11 @@ def figure_policy_iteration(out_dir: Path) -> Path:
     tables, values = exact_policy_iteration(base.P, GAMMA)
     V_opt = exact.optimal_goal_values(base.P, GAMMA)
     V_uniform = np.einsum("sa,sag->sg", pi, M)
+    # The figure claims monotone improvement and an optimal end: check both before drawing them.
+    if not all(np.all(b >= a - 1e-12) for a, b in zip([V_uniform, *values], values, strict=False)):
+        raise RuntimeError("policy iteration decreased a value: the policy improvement theorem is violated")
+    if np.abs(values[-1] - V_opt).max() > 1e-9:
+        raise RuntimeError(f"policy iteration ended {np.abs(values[-1] - V_opt).max():.3g} from optimal_goal_values")
     # Show the goal whose values the iterations after the first step improve most.
     goal = int(np.argmax((values[-1] - values[0]).max(axis=0)))
 
@@ -287,6 +297,8 @@ def train_l2_critic(env, pi):
 
 
 def figure_l2_geometry(out_dir: Path) -> Path:
+    import torch
+
     env, base, pi, M, _ = _uniform_setup()
     critic, _ = train_l2_critic(env, pi)
     with torch.no_grad():
@@ -377,15 +389,22 @@ FIGURES: dict[str, Callable[[Path], Path]] = {
     "rewards": figure_rewards,
 }
 
+#: Figures that train a critic or use autograd.
+USES_TORCH = {"classifier", "l2_geometry", "rewards"}
+
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="Make the lecture notes' figures from the package's code.")
     parser.add_argument("--out", type=Path, default=FIGURES_DIR, help=f"output directory (default {FIGURES_DIR})")
     parser.add_argument("--only", nargs="+", choices=sorted(FIGURES), help="make only these figures")
     args = parser.parse_args(argv)
-    torch.set_num_threads(1)
+    names = args.only or list(FIGURES)
+    if set(names) & USES_TORCH:
+        import torch  # only now and only if needed: a bad command line or a numpy-only figure starts fast
+
+        torch.set_num_threads(1)
     start = time.perf_counter()
-    for name in args.only or list(FIGURES):
+    for name in names:
         t0 = time.perf_counter()
         path = FIGURES[name](args.out)
         print(f"{path}  ({time.perf_counter() - t0:.1f} s)")
