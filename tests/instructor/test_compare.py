@@ -13,18 +13,46 @@ from instructor import compare
 @pytest.fixture(scope="module")
 def outputs(tmp_path_factory):
     out = tmp_path_factory.mktemp("compare")
-    code = compare.main([
-        "--layout", "open", "--gamma", "0.8", "--slip", "0.1", "--n-trajectories", "200", "--length", "20",
-        "--steps", "60", "--seed", "3", "--quiet", "--out", str(out), "--state", "4", "--goal", "0",
-    ])
+    code = compare.main(
+        [
+            "--layout",
+            "open",
+            "--gamma",
+            "0.8",
+            "--slip",
+            "0.1",
+            "--n-trajectories",
+            "200",
+            "--length",
+            "20",
+            "--steps",
+            "60",
+            "--seed",
+            "3",
+            "--quiet",
+            "--out",
+            str(out),
+            "--state",
+            "4",
+            "--goal",
+            "0",
+        ]
+    )
     assert code == 0
     return out
 
 
 def test_writes_metrics_tables_and_figure(outputs):
     metrics = json.loads((outputs / "metrics.json").read_text())
-    for key in ("pearson", "spearman", "excess_loss", "reach_rate_learned", "reach_rate_exact_ratio",
-                "reach_rate_optimal", "total_seconds"):
+    for key in (
+        "pearson",
+        "spearman",
+        "excess_loss",
+        "reach_rate_learned",
+        "reach_rate_exact_ratio",
+        "reach_rate_optimal",
+        "total_seconds",
+    ):
         assert np.isfinite(metrics[key]), key
     assert metrics["config"]["layout"] == "open" and metrics["config"]["gamma"] == 0.8
     image = (outputs / "comparison.png").read_bytes()

@@ -533,3 +533,26 @@ def q_from_samples(logits, rewards, weights=None):
         },
     ),
 ]
+
+
+def main() -> None:
+    """Grade every catalogued mistake on its question and print a markdown table of the points it lost."""
+    import tempfile
+
+    from meta_harness import grade
+
+    print("| mistake | question | points | lost | failing tests |")
+    print("| --- | --- | --- | --- | --- |")
+    for mutant in CATALOGUE:
+        res = grade(build(mutant, tempfile.mkdtemp(prefix="crl-mutant-")), questions=[mutant.question])
+        score, full = res["_per_question"][mutant.question]
+        failing = ", ".join(t["name"].split(":")[0].split()[-1] for t in res["tests"] if t["status"] != "passed")
+        print(
+            f"| `{mutant.id}`: {mutant.description} | {mutant.question.upper()} | {score:g}/{full:g} | "
+            f"{full - score:g} | {failing} |",
+            flush=True,
+        )
+
+
+if __name__ == "__main__":
+    main()

@@ -239,7 +239,8 @@ def test_q3_critic_l2_consistent(student):
 
 #: Training setups and pass margins. Measured on the reference solution over seeds 0-5 (see tests/GRADER_NOTES.md):
 #: mlp corr >= 0.959, |offset| <= 0.04, excess <= 0.019; inner_product >= 0.962, <= 0.05, <= 0.014;
-#: l2 >= 0.960, <= 0.14, <= 0.021. Each threshold leaves a margin of 2.4x or more (in 1 - corr, |offset|, excess) on the worst seed.
+#: l2 >= 0.960, <= 0.14, <= 0.021. Each threshold leaves a margin of 2.4x or more (in 1 - corr, |offset|,
+#: excess) on the worst seed.
 TRAIN_TARGETS = {
     "mlp": dict(kwargs=dict(n_steps=300, batch_size=64, lr=3e-3, hidden=64), corr=0.90, offset=0.5, excess=0.05),
     "inner_product": dict(

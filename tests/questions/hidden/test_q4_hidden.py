@@ -14,9 +14,9 @@ pytestmark = [pytest.mark.question("q4"), pytest.mark.hidden]
 @pytest.mark.points(2)
 def test_q4_ratio_iteration_reaches_optimal_values(student):
     """exact_ratio_iteration (given) with your greedy_policy ends at a policy with the optimal goal values."""
-    env, P = problems.grid("four_rooms", None, 0.1)
+    env, P = problems.grid("maze", None, 0.1)
     gamma = 0.9
-    shown = "exact_ratio_iteration(P, gamma=0.9) on four_rooms with slip 0.1"
+    shown = "exact_ratio_iteration(P, gamma=0.9) on the maze layout with slip 0.1"
     out = student.call("exact_ratio_iteration", P, gamma, shown=shown, timeout=30)
     if not isinstance(out, (tuple, list)) or len(out) != 2:
         raise fb.fail(shown, expected="(actions, history)", got=fb.type_name(out))
