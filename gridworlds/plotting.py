@@ -88,7 +88,9 @@ def plot_policy(
     rows, cols = base.cells[:, 0], base.cells[:, 1]
     moving = actions != STAY
     d = ACTION_DELTAS[actions]
-    ax.quiver(cols[moving], rows[moving], d[moving, 1], -d[moving, 0], color=color, angles="xy",
+    # Data coordinates are (col, row) with rows growing downwards on imshow axes (inverted y), so the row delta is
+    # passed as is: "up" (d_row = -1) then points up on screen.
+    ax.quiver(cols[moving], rows[moving], d[moving, 1], d[moving, 0], color=color, angles="xy",
               scale_units="xy", scale=1.6, width=0.006, pivot="middle")
     ax.plot(cols[~moving], rows[~moving], "o", color=color, markersize=3)
     if goal is not None:

@@ -10,6 +10,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 import gridworlds  # noqa: E402
+from gridworlds import ACTION_NAMES  # noqa: E402
 from gridworlds.plotting import plot_policy, plot_state_values  # noqa: E402
 
 
@@ -36,3 +37,18 @@ def test_policy_arrows_and_bad_shapes():
         plot_policy(env, actions[:-1])
     with pytest.raises(ValueError, match=r"values must have shape \(S,\) = \(50,\)"):
         plot_state_values(env, np.zeros(3))
+
+
+def test_arrows_point_the_way_the_action_moves_on_screen():
+    env = gridworlds.make("open", size=3)
+    for action, (dx_sign, dy_sign) in {gridworlds.UP: (0, 1), gridworlds.RIGHT: (1, 0),
+                                       gridworlds.DOWN: (0, -1), gridworlds.LEFT: (-1, 0)}.items():
+        ax = plot_policy(env, np.full(env.n_states, action))
+        quiver = ax.collections[0]
+        ax.figure.canvas.draw()
+        tail = np.array([1.0, 1.0])  # the centre cell (row 1, col 1) in (x=col, y=row) data coordinates
+        tip = tail + np.array([quiver.U[4], quiver.V[4]])
+        # Display coordinates grow upwards and rightwards.
+        delta = ax.transData.transform(tip) - ax.transData.transform(tail)
+        assert np.sign(np.round(delta, 6)).tolist() == [dx_sign, dy_sign], ACTION_NAMES[action]
+        plt.close(ax.figure)
