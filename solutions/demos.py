@@ -120,6 +120,53 @@ def positive_pair_distribution(dataset: Any, gamma: float) -> np.ndarray:
     return joint.reshape(S, A, S)
 
 
+def trajectory_end_bias_demo(P: np.ndarray, pi: np.ndarray, gamma: float, length: int) -> dict[str, float]:
+    """How far the positive pairs' law is from ``p_sa M`` because trajectories end, for stationary data, exactly.
+
+    Data: the policy ``pi`` started from a state distribution ``mu`` that it keeps (here: its stationary
+    distribution, the uniform one for the uniform policy on a gridworld), so ``(s_t, a_t)`` has the same law
+    ``p_sa = mu pi`` at every ``t`` and ``Pr(s_t = s, a_t = a, s_{t+k} = x) = p_sa[s, a] P_k[s, a, x]`` with
+    ``P_k = P P_pi^(k - 1)``. Two samplers over trajectories of ``length`` transitions:
+
+    * this package's (offset first, redrawn if ``> T``; anchor uniform on ``{0, ..., T - Delta}``): law
+      ``sum_{k <= T} q_k p_sa P_k`` with ``q`` the geometric law truncated to ``k <= T``;
+    * clipping (anchor uniform on ``{0, ..., T - 1}``, future index ``min(t + Delta, T)``): the mass of offsets beyond
+      the end lands on the last state.
+
+    Returns a dict: ``tv_offset_first`` and ``tv_clipped`` (total variation distance of each law from
+    ``p_sa[s, a] M[s, a, x]``), and ``bound`` ``= gamma^T`` (``tv_offset_first <= bound``).
+    """
+    from gridworlds import exact
+
+    P, pi = np.asarray(P, float), np.asarray(pi, float)
+    S, A, _ = P.shape
+    P_pi = exact.policy_transition(P, pi)
+    eigenvalues, eigenvectors = np.linalg.eig(P_pi.T)
+    mu = np.real(eigenvectors[:, np.argmin(np.abs(eigenvalues - 1.0))])
+    mu = mu / mu.sum()
+    p_sa = mu[:, None] * pi
+    target = p_sa[:, :, None] * exact.discounted_occupancy(P, pi, gamma)
+    T = int(length)
+    k = np.arange(1, T + 1)
+    geometric = (1.0 - gamma) * gamma ** (k - 1)
+    step_laws = np.empty((T, S, A, S))  # P_k for k = 1..T
+    current = P.copy()
+    for i in range(T):
+        step_laws[i] = current
+        current = current @ P_pi
+    offset_first = np.einsum("k,ksax->sax", geometric / geometric.sum(), step_laws)
+    clipped = np.zeros((S, A, S))
+    for t in range(T):
+        room = T - t  # offsets 1..room fit; the tail mass gamma^room lands on s_T = s_{t + room}
+        clipped += np.einsum("k,ksax->sax", geometric[:room], step_laws[:room]) + gamma**room * step_laws[room - 1]
+    clipped /= T
+    return {
+        "tv_offset_first": float(0.5 * np.abs(p_sa[:, :, None] * offset_first - target).sum()),
+        "tv_clipped": float(0.5 * np.abs(p_sa[:, :, None] * clipped - target).sum()),
+        "bound": float(gamma**T),
+    }
+
+
 def mc_occupancy_rate_demo(
     P: np.ndarray,
     pi: np.ndarray,
