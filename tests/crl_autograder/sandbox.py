@@ -39,6 +39,8 @@ MAX_SUBMISSION_FILE_BYTES = 2 * 1024 * 1024
 MAX_SUBMISSION_FILES = 200
 #: Cap on what a worker may write to files (its stdout/stderr log included).
 WORKER_FSIZE_BYTES = 16 * 1024 * 1024
+#: Total CPU seconds a worker may use over its whole life (per-call timeouts are far shorter).
+WORKER_CPU_SECONDS = 900
 DEFAULT_TIMEOUT = 20.0
 DEFAULT_MEMORY_MB = 2048
 
@@ -149,6 +151,8 @@ def _limits(memory_bytes: int, drop: bool) -> Any:
         resource.setrlimit(resource.RLIMIT_AS, (memory_bytes, memory_bytes))
         resource.setrlimit(resource.RLIMIT_FSIZE, (WORKER_FSIZE_BYTES, WORKER_FSIZE_BYTES))
         resource.setrlimit(resource.RLIMIT_CORE, (0, 0))
+        # A backstop for a worker orphaned while spinning (the grader killed): the kernel ends it after this much CPU.
+        resource.setrlimit(resource.RLIMIT_CPU, (WORKER_CPU_SECONDS, WORKER_CPU_SECONDS))
         if drop:
             resource.setrlimit(resource.RLIMIT_NPROC, (512, 512))
             os.setgroups([])
@@ -258,6 +262,7 @@ class Worker:
                 "SIGKILL": " (killed: often the memory cap)",
                 "SIGXFSZ": " (it wrote too much output or too large a file)",
                 "SIGSEGV": " (segmentation fault)",
+                "SIGXCPU": " (it used up its CPU time)",
             }.get(name, "")
             return f"was killed by {name}{why}"
         return f"exited with status {code} (sys.exit or os._exit in your code?)"
