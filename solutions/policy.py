@@ -205,10 +205,15 @@ def exact_ratio_iteration(
     history = [actions.copy()]
     for _ in range(max_iterations):
         if ratio is None:
+            # BEGIN SOLUTION
+            # hint: evaluate: V = exact.goal_values(P, actions, gamma) is (S, G). Then M^{pi_g}[s, a, g] is the action
+            # hint: value of r_g (Eq. 4): Q[s, a, g] = (1 - gamma) P[s, a, g] + gamma sum_x P[s, a, x] V[x, g] (einsum).
+            # hint: Its marginal m[g] = sum_{s,a} p_sa[s, a] Q[s, a, g], and the ratio (Eq. 7) R = Q / m[None, None, :].
             V = exact.goal_values(P, actions, gamma)  # (S, G)
             Q = (1.0 - gamma) * P + gamma * np.einsum("sax,xg->sag", P, V)  # Q[s, a, g] = M^{pi_g}[s, a, g]
             m = np.einsum("sa,sag->g", p_sa, Q)  # m^{pi_g}[g]
             R = Q / m[None, None, :]
+            # END SOLUTION
         else:
             R = np.empty((S, A, S))
             for g in range(S):
@@ -284,12 +289,50 @@ def contrastive_rl_loop(
             }
         )
         if iteration + 1 < n_iterations:
-            table = goal_conditioned_table(actions, A, epsilon)
-            fresh = gridworlds.collect_trajectories(env, table, n_trajectories, length, seed + 1000 * (iteration + 1))
-            data = gridworlds.Dataset(
-                states=np.concatenate([data.states, fresh.states]),
-                actions=np.concatenate([data.actions, fresh.actions]),
-                n_states=S,
-                n_actions=A,
+            fresh = collect_with_extracted_policy(
+                env, actions, n_trajectories, length, epsilon, seed + 1000 * (iteration + 1)
             )
+            data = merge_datasets(data, fresh)
     return results
+
+
+def collect_with_extracted_policy(
+    env: Any, actions: np.ndarray, n_trajectories: int, length: int, epsilon: float, seed: int
+) -> Any:
+    """Step 4 of Sec. 3.1: collect ``n_trajectories`` trajectories of ``length`` steps with the extracted policy plus
+    exploration, ``(1 - epsilon) * greedy + epsilon * uniform`` (``goal_conditioned_table``), each trajectory
+    commanded a goal uniformly at random (``gridworlds.collect_trajectories`` with an ``(S, G, A)`` table does that).
+
+    Args:
+        env: a gridworld (``gridworlds.make(...)``).
+        actions: ``(S, G)`` int table from ``greedy_policy``.
+        n_trajectories, length: sizes; epsilon: exploration in ``[0, 1]``; seed: the collection's seed.
+
+    Returns:
+        a ``gridworlds.Dataset`` whose ``goals`` are the commanded goals.
+    """
+    import gridworlds
+
+    # BEGIN SOLUTION
+    # hint: table = goal_conditioned_table(actions, n_actions, epsilon) is the (S, G, A) policy; pass it to
+    # hint: gridworlds.collect_trajectories(env, table, n_trajectories, length, seed) and return the dataset.
+    table = goal_conditioned_table(actions, env.unwrapped.n_actions, epsilon)
+    return gridworlds.collect_trajectories(env, table, n_trajectories, length, seed)
+    # END SOLUTION
+
+
+def merge_datasets(first: Any, second: Any) -> Any:
+    """All trajectories of two datasets of equal trajectory length, as one ``gridworlds.Dataset`` without commanded
+    goals (hindsight relabelling ignores them) (given)."""
+    import gridworlds
+
+    if first.actions.shape[1] != second.actions.shape[1]:
+        raise ValueError(
+            f"datasets must have equal trajectory lengths, got {first.actions.shape[1]} and {second.actions.shape[1]}"
+        )
+    return gridworlds.Dataset(
+        states=np.concatenate([first.states, second.states]),
+        actions=np.concatenate([first.actions, second.actions]),
+        n_states=first.n_states,
+        n_actions=first.n_actions,
+    )
