@@ -67,6 +67,7 @@ class State:
     tests: dict[str, Graded] = field(default_factory=dict)
     submission: Submission | None = None
     collection_errors: list[str] = field(default_factory=list)
+    sandbox: dict = field(default_factory=dict)
 
 
 _STATE_KEY = pytest.StashKey[State]()
@@ -292,6 +293,7 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
             if getattr(rep, "when", None) is None and hasattr(rep, "nodeid"):
                 st.collection_errors.append(rep.nodeid or "<collection>")
     if st.submission is not None:
+        st.sandbox = st.submission.sandbox_report()
         st.submission.close()
         st.submission = None
     if st.json_path:
@@ -346,6 +348,8 @@ def results_dict(config: pytest.Config, final: bool = False) -> dict:
         "execution_time": round(time.time() - st.start, 2),
         "output": "\n".join(lines),
         "tests": tests,
+        # Not shown to students: how the sandbox ran (a fallback from `nobody` is a warning for course staff).
+        "extra_data": {"impl": st.impl, "sandbox": st.sandbox},
     }
 
 
@@ -391,5 +395,7 @@ def pytest_terminal_summary(terminalreporter: Any, exitstatus: int, config: pyte
         total += row["score"]
         total_max += row["max"]
     tr.write_line(f"{'total':<{width}}{'':>14}{total:>9g} / {total_max:<5g}")
+    for warning in st.sandbox.get("warnings", []):
+        tr.write_line(f"sandbox warning: {warning}")
     if st.json_path:
         tr.write_line(f"Gradescope results written to {st.json_path}")

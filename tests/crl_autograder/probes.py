@@ -321,7 +321,13 @@ def probe_ping(mod: StudentModule) -> dict:
     return {"ok": True}
 
 
+def probe_hello(mod: StudentModule) -> dict:
+    """Answer without touching the student's module: the worker started and can read the grader's code."""
+    return {"hello": True}
+
+
 PROBES = {
+    "hello": probe_hello,
     "call": probe_call,
     "loss": probe_loss,
     "critic": probe_critic,

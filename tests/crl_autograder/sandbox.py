@@ -174,8 +174,9 @@ class Worker:
         self.proc: subprocess.Popen | None = None
         self.log_path = os.path.join(workdir, f"{module}.log")
         self.starts = 0
+        self.warnings: list[str] = []
 
-    def _start(self) -> None:
+    def _spawn(self) -> None:
         req_r, self.req_w = os.pipe()
         self.resp_r, resp_w = os.pipe()
         home = os.path.join(self.workdir, f"home-{self.module}-{self.starts}")
@@ -196,20 +197,47 @@ class Worker:
             "MPLBACKEND": "Agg",
             "TQDM_DISABLE": "1",
         }
-        self.proc = subprocess.Popen(
-            [sys.executable, "-I", WORKER_SCRIPT, self.submission_dir, self.module, str(req_r), str(resp_w)],
-            stdin=subprocess.DEVNULL,
-            stdout=self.log,
-            stderr=subprocess.STDOUT,
-            pass_fds=(req_r, resp_w),
-            cwd=home,
-            env=env,
-            start_new_session=True,
-            preexec_fn=_limits(self.memory_mb * 1024 * 1024, self.drop),
-        )
+        try:
+            self.proc = subprocess.Popen(
+                [sys.executable, "-I", WORKER_SCRIPT, self.submission_dir, self.module, str(req_r), str(resp_w)],
+                stdin=subprocess.DEVNULL,
+                stdout=self.log,
+                stderr=subprocess.STDOUT,
+                pass_fds=(req_r, resp_w),
+                cwd=home,
+                env=env,
+                start_new_session=True,
+                preexec_fn=_limits(self.memory_mb * 1024 * 1024, self.drop),
+            )
+        except OSError:
+            os.close(req_r)
+            os.close(resp_w)
+            raise
         os.close(req_r)
         os.close(resp_w)
         self.starts += 1
+
+    def _start(self) -> None:
+        """Start the worker; if it cannot run as ``nobody`` (an unreadable interpreter, say), say so and fall back to
+        the grader's uid rather than failing every test. The check runs before any student code is imported, so a
+        submission cannot trigger the fallback."""
+        if not self.drop:
+            self._spawn()
+            return
+        try:
+            self._spawn()
+            self._roundtrip({"probe": "hello", "kwargs": {}}, 60.0)
+            return
+        except OSError as err:  # the interpreter itself could not be executed as nobody
+            why = f"{type(err).__name__}: {err}"
+        except StudentFailure as failure:
+            why = f"{failure.info.get('message')}; {str(failure.info.get('stdout', ''))[-300:]}"
+        self.stop()
+        self.drop = False
+        self.warnings.append(
+            f"the worker for {self.module} could not run as nobody ({why}); it runs with the grader's uid"
+        )
+        self._spawn()
 
     def alive(self) -> bool:
         return self.proc is not None and self.proc.poll() is None
@@ -217,6 +245,15 @@ class Worker:
     def stop(self) -> None:
         """Kill the worker and everything in its process group; close the pipes."""
         if self.proc is None:
+            for fd in (getattr(self, "req_w", None), getattr(self, "resp_r", None)):
+                if fd is not None:
+                    try:
+                        os.close(fd)
+                    except OSError:
+                        pass
+            self.req_w = self.resp_r = None
+            if getattr(self, "log", None) is not None:
+                self.log.close()
             return
         try:
             os.killpg(self.proc.pid, signal.SIGKILL)
@@ -273,6 +310,9 @@ class Worker:
             if self.proc is not None:
                 self.stop()
             self._start()
+        return self._roundtrip(message, timeout)
+
+    def _roundtrip(self, message: dict, timeout: float) -> dict:
         deadline = time.monotonic() + timeout
         frame = wire.encode(message)
         sel = selectors.DefaultSelector()
@@ -420,6 +460,12 @@ class Submission:
             info["stdout"] = stdout
             raise StudentFailure(info)
         return unplain(response.get("value"))
+
+    def sandbox_report(self) -> dict:
+        """How the workers ran (for course staff; results.json ``extra_data``)."""
+        warnings = [w for worker in self.workers.values() for w in worker.warnings]
+        dropped = any(worker.drop for worker in self.workers.values())
+        return {"worker_uid": "nobody" if dropped else "grader's uid", "warnings": warnings}
 
     def close(self) -> None:
         for w in self.workers.values():
