@@ -387,7 +387,9 @@ def pytest_terminal_summary(terminalreporter: Any, exitstatus: int, config: pyte
     total = total_max = 0.0
     for q, row in table.items():
         full = QUESTION_POINTS.get(q)
-        note = "" if full is None or row["max"] == full else f"   (of {full}; not all of its tests ran)"
+        note = (
+            "" if full is None or row["max"] == full else f"   (the full grade has {full}: hidden tests add the rest)"
+        )
         tr.write_line(
             f"{QUESTION_TITLES.get(q, q):<{width}}{int(row['passed']):>8} / {int(row['tests']):<4}"
             f"{row['score']:>9g} / {row['max']:<5g}{note}"

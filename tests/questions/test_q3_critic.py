@@ -320,9 +320,19 @@ def check_training(student, parametrisation: str) -> None:
         f"{excess:.4f} (need <= {target['excess']}).\nLargest differences:\n{rows}"
     )
     if corr < target["corr"] or abs(offset) > target["offset"] or excess > target["excess"]:
-        hint = "an offset near -log(B - 1) = %.2f means the loss averages over all B^2 logits" % -np.log(
-            target["kwargs"]["batch_size"] - 1
-        )
+        shift = -np.log(target["kwargs"]["batch_size"] - 1)
+        if abs(offset - shift) < 1.0:
+            hint = (
+                f"an offset near -log(B - 1) = {shift:.2f} is the signature of averaging the loss over all B^2 "
+                "logits: average positives and negatives separately"
+            )
+        elif abs(offset) > target["offset"]:
+            hint = "the logits are shifted as a whole: check the weights of the two classes in binary_nce_loss"
+        else:
+            hint = (
+                "the learned logits do not follow log R: check that pairwise puts the positives on the diagonal "
+                "and that the loss decreases (the returned log has the losses)"
+            )
         raise fb.fail(f"that {shown} learns log R", inputs=inputs, details=details, hint=hint)
 
 
