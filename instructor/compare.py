@@ -39,14 +39,23 @@ from .impl import load_module
 
 @dataclasses.dataclass
 class Config:
+    """Hyperparameters of one comparison (the command-line defaults).
+
+    Why these defaults: the ``l2`` critic (lecture Sec. 3.2) is the one whose greedy policy reaches goals: on
+    four_rooms with gamma 0.9 the ``mlp`` critic reaches the Pearson target but its greedy policy gets stuck for far
+    goals (about 50% of start-goal pairs). Far goals are rare positives under the uniform data policy, so the data
+    size and the batch (1024, i.e. a million negatives a step) matter more than the number of steps.
+    """
+
     layout: str = "four_rooms"
     gamma: float = 0.9
     slip: float = 0.0
-    parametrisation: str = "mlp"
+    parametrisation: str = "l2"
     loss: str = "binary_nce"
-    n_trajectories: int = 1000
+    n_trajectories: int = 10_000
     length: int = 100
     steps: int | None = None  # None: the implementation's default for the parametrisation
+    batch_size: int | None = 1024  # None: the implementation's default
     seed: int = 0
     impl: str = "solutions"
     horizon: int = 100
@@ -73,6 +82,7 @@ def run(config: Config) -> dict[str, Any]:
         parametrisation=config.parametrisation,
         loss=config.loss,
         n_steps=config.steps,
+        batch_size=config.batch_size,
         seed=config.seed,
         progress=config.progress,
         n_threads=config.threads,
@@ -124,7 +134,8 @@ def format_table(metrics: dict[str, Any]) -> str:
     c = metrics["config"]
     rows = [
         f"{c['impl']} critic ({c['parametrisation']}, {c['loss']}) on {c['layout']}, gamma = {c['gamma']}, "
-        f"slip = {c['slip']}, {c['n_trajectories']} x {c['length']} transitions, seed {c['seed']}",
+        f"slip = {c['slip']}, {c['n_trajectories']} x {c['length']} transitions, batch {c['batch_size']}, "
+        f"seed {c['seed']}",
         f"  weighted Pearson  (learned f vs exact log R)   {metrics['pearson']:.4f}",
         f"  weighted Spearman (learned f vs exact log R)   {metrics['spearman']:.4f}",
         f"  expected loss: learned {metrics['loss_learned']:.5f}, Bayes-optimal {metrics['loss_bayes_optimal']:.5f}, "
@@ -175,6 +186,7 @@ def parse_args(argv: list[str] | None = None) -> tuple[Config, Path | None]:
     p.add_argument("--n-trajectories", type=int, default=d.n_trajectories, help="dataset: number of trajectories")
     p.add_argument("--length", type=int, default=d.length, help="dataset: transitions per trajectory")
     p.add_argument("--steps", type=int, default=d.steps, help="training steps (default: the implementation's)")
+    p.add_argument("--batch-size", type=int, default=d.batch_size, help="pairs per training batch (B)")
     p.add_argument("--seed", type=int, default=d.seed, help="seeds the data and the training run")
     p.add_argument("--impl", default=d.impl, help="implementation: solutions, assignment, or a student's directory")
     p.add_argument("--horizon", type=int, default=d.horizon, help="steps allowed to reach a goal")
