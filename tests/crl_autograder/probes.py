@@ -127,6 +127,7 @@ def _exact_sampler(P: np.ndarray, pi: np.ndarray, gamma: float, seed: int) -> An
     own = np.random.default_rng(seed)
 
     def sampler(dataset: Any, batch_size: int, gamma_: float = gamma, rng: Any = None, **_: Any) -> tuple:
+        sampler.calls += 1
         states, actions = np.asarray(dataset.states), np.asarray(dataset.actions)
         n, T = actions.shape
         i = own.integers(n, size=int(batch_size))
@@ -136,6 +137,7 @@ def _exact_sampler(P: np.ndarray, pi: np.ndarray, gamma: float, seed: int) -> An
         x = np.minimum((u[:, None] > cdf[s, a]).sum(axis=1), S - 1)
         return s.astype(np.int64), a.astype(np.int64), x.astype(np.int64)
 
+    sampler.calls = 0
     return sampler
 
 
@@ -218,14 +220,14 @@ def probe_call(mod: StudentModule, func: str, args: list | None = None, kwargs: 
     return plain(_call(fn, mod.directory, *build(args or []), **build(kwargs or {})))
 
 
-def probe_loss(mod: StudentModule, func: str, logits: np.ndarray) -> dict:
+def probe_loss(mod: StudentModule, func: str, logits: np.ndarray, kwargs: dict | None = None) -> dict:
     """A loss of a ``(B, B)`` logit matrix: its value, whether it is a torch scalar, and its gradient by autograd."""
     import torch
 
     torch.set_num_threads(1)
     fn = mod.function(func)
     x = torch.tensor(np.asarray(logits, dtype=np.float64), requires_grad=True)
-    out = _call(fn, mod.directory, x)
+    out = _call(fn, mod.directory, x, **(kwargs or {}))
     result: dict = {"is_tensor": isinstance(out, torch.Tensor)}
     if not isinstance(out, torch.Tensor):
         result["value"] = plain(out)
@@ -292,6 +294,7 @@ def probe_train(
     fn = mod.function("train_critic")
     extra = {"sampler": build(sampler)} if sampler is not None else {}
     result = _call(fn, mod.directory, build(dataset), **build(kwargs), **extra)
+    calls = int(getattr(extra.get("sampler"), "calls", -1))
     if not (isinstance(result, tuple) and len(result) == 2):
         raise StudentError(
             {
@@ -302,7 +305,7 @@ def probe_train(
             }
         )
     critic, log = result
-    out: dict = {"log": plain(log)}
+    out: dict = {"log": plain(log), "sampler_calls": calls}
     out["table"] = _attempt(lambda: critic.logit_table(), mod.directory)
     if phi_psi:
         d = build(dataset)

@@ -62,11 +62,25 @@ def build(mutant: Mutant, out_dir: str, base: str = SOLUTIONS) -> str:
     with open(path) as f:
         source = f.read()
     for target, code in mutant.replacements.items():
-        source = _splice(source, target, code)
+        if code is None:
+            old, new = TEXT_EDITS[mutant.id]
+            if old not in source:
+                raise KeyError(f"{mutant.id}: the text to edit is not in {mutant.module}.py")
+            source = source.replace(old, new)
+        else:
+            source = _splice(source, target, code)
     with open(path, "w") as f:
         f.write(source)
     return out_dir
 
+
+#: Mutants made by a text substitution in the reference (for code too long to restate).
+TEXT_EDITS = {
+    "q3-ignores-sampler": (
+        "    if sampler is None:\n        from .sampling import sample_positive_pairs as sampler",
+        "    from .sampling import sample_positive_pairs as sampler",
+    ),
+}
 
 M = Mutant
 CATALOGUE: list[Mutant] = [
@@ -340,6 +354,13 @@ def sample_future_offsets(gamma, size, rng):
 """
         },
     ),
+    M(
+        "q3-ignores-sampler",
+        "q3",
+        "critic",
+        "train_critic ignores its sampler argument (always Q1's sampler)",
+        {"train_critic": None},
+    ),
     # -- Q4 ---------------------------------------------------------------------------------------------------------
     M(
         "q4-argmin",
@@ -401,6 +422,29 @@ def rollout_goal_reaching(P, actions, starts, goals, horizon, rng):
 def greedy_policy(values, tie_tolerance=0.0):
     values = _to_numpy(values, "values")
     return np.argmax(values, axis=2).astype(np.int64)
+"""
+        },
+    ),
+    M(
+        "q4-horizon-plus-one",
+        "q4",
+        "policy",
+        "rollouts take horizon + 1 steps",
+        {
+            "rollout_goal_reaching": """
+def rollout_goal_reaching(P, actions, starts, goals, horizon, rng):
+    P = np.asarray(P, dtype=np.float64)
+    actions = np.asarray(actions)
+    current = np.asarray(starts, dtype=np.int64).copy()
+    goals = np.asarray(goals, dtype=np.int64)
+    S = P.shape[0]
+    reached = np.zeros(current.shape, dtype=bool)
+    for _ in range(horizon + 1):
+        cumulative = np.cumsum(P[current, actions[current, goals]], axis=1)
+        u = rng.random(current.size)[:, None] * cumulative[:, -1:]
+        current = np.minimum((cumulative <= u).sum(axis=1), S - 1)
+        reached |= current == goals
+    return reached
 """
         },
     ),

@@ -30,8 +30,8 @@ def _logits(B: int, seed: int) -> np.ndarray:
     return L
 
 
-def _loss(student, func: str, L: np.ndarray, shown: str) -> tuple[float, np.ndarray | None]:
-    out = student.probe("loss", shown=shown, func=func, logits=L)
+def _loss(student, func: str, L: np.ndarray, shown: str, **kwargs) -> tuple[float, np.ndarray | None]:
+    out = student.probe("loss", shown=shown, func=func, logits=L, kwargs=kwargs)
     if not out.get("is_tensor"):
         raise fb.fail(
             shown,
@@ -107,7 +107,8 @@ def test_q3_binary_nce_gradient(student):
 
 @pytest.mark.points(2)
 def test_q3_infonce_value(student):
-    """infonce_loss(L) = mean_i [logsumexp_j L[i, j] - L[i, i]] (the B-way cross-entropy of each row)."""
+    """infonce_loss(L) = mean_i [logsumexp_j L[i, j] - L[i, i]] (the B-way cross-entropy of each row), plus
+    c * mean_i (logsumexp_j L[i, j] - log B)^2 with logsumexp_penalty=c."""
     B = 6
     L = _logits(B, 43)
     lse = np.log(np.exp(L).sum(axis=1))
@@ -126,6 +127,17 @@ def test_q3_infonce_value(student):
             expected=f"{want:.6f}",
             got=f"{got:.6f}{why}",
             hint="row i is (s_i, a_i); its positive is column i; cross-entropy with targets arange(B)",
+        )
+    c = 0.5
+    want_pen = want + c * float(np.mean((lse - np.log(B)) ** 2))
+    shown = f"infonce_loss(L, logsumexp_penalty={c}) for the same L"
+    got, _ = _loss(student, "infonce_loss", L, shown, logsumexp_penalty=c)
+    if abs(got - want_pen) > 1e-6:
+        raise fb.fail(
+            shown,
+            expected=f"{want_pen:.6f} = the cross-entropy {want:.6f} + c * mean_i (logsumexp_j L[i, j] - log B)^2",
+            got=f"{got:.6f}",
+            hint="the penalty is centred at log B (see the docstring) and averaged over the rows",
         )
 
 
@@ -276,6 +288,14 @@ def train(student, parametrisation: str, seed: int = 0, loss: str = "binary_nce"
         kwargs=kwargs,
         sampler=exact_sampler(P, pi, GAMMA, seed=1),
     )
+    if out.get("sampler_calls", 0) < 1:
+        raise fb.fail(
+            shown,
+            expected="train_critic to draw its batches from the sampler argument",
+            got="a critic trained without calling the sampler it was given",
+            hint="when sampler is given, call sampler(dataset, batch_size, gamma, rng) each step (the grader passes a "
+            "sampler of exact futures so that question 3 does not depend on your question 1)",
+        )
     piece = out["table"]
     if not piece.get("ok"):
         err = piece.get("error", {})

@@ -2,7 +2,8 @@
 
 Truths: argmax computed here on fixed tables with planted ties; for rollouts, the exact probability of reaching
 the goal within the horizon (goal made absorbing, computed here by dynamic programming) with a 5-standard-error
-Monte Carlo tolerance; for the hidden test, ``gridworlds.exact.optimal_goal_values``.
+Monte Carlo tolerance, and on a deterministic grid with the optimal policy of ``gridworlds.exact`` (where one step
+too many or too few changes the answer); for the hidden test, ``gridworlds.exact.optimal_goal_values``.
 """
 
 from __future__ import annotations
@@ -12,6 +13,8 @@ import pytest
 from crl_autograder import feedback as fb
 from crl_autograder import problems
 from crl_autograder.sandbox import rng
+
+from gridworlds import exact
 
 pytestmark = pytest.mark.question("q4")
 
@@ -90,18 +93,21 @@ def reach_probability(P: np.ndarray, actions: np.ndarray, horizon: int) -> np.nd
     return out
 
 
-@pytest.mark.points(4)
-def test_q4_rollouts_reach_goals_at_the_exact_rate(student):
-    """rollout_goal_reaching succeeds as often as the exact reaching probability (including start = goal pairs)."""
-    env, P = problems.grid("open", 3, 0.3)
+def _check_rollouts(student, slip: float, horizon: int, reps: int, seed: int, optimal: bool = False) -> None:
+    env, P = problems.grid("open", 3, slip)
     S = P.shape[0]
-    actions = np.random.default_rng(53).integers(0, 5, size=(S, S))
-    horizon, reps = 4, 400
+    if optimal:
+        actions = exact.optimal_goal_policy(P, 0.9)
+    else:
+        actions = np.random.default_rng(seed).integers(0, 5, size=(S, S))
     starts, goals = np.meshgrid(np.arange(S), np.arange(S), indexing="ij")
     starts, goals = np.repeat(starts.ravel(), reps), np.repeat(goals.ravel(), reps)
-    shown = f"rollout_goal_reaching(P, actions, starts, goals, horizon={horizon}, rng=np.random.default_rng(54))"
-    inputs = f"3x3 open grid with slip 0.3, a random action table (seed 53), {reps} rollouts per (start, goal)"
-    out = student.call("rollout_goal_reaching", P, actions, starts, goals, horizon, rng(54), shown=shown)
+    shown = (
+        f"rollout_goal_reaching(P, actions, starts, goals, horizon={horizon}, rng=np.random.default_rng({seed + 1}))"
+    )
+    table = "the optimal goal-reaching policy" if optimal else f"a random action table (seed {seed})"
+    inputs = f"3x3 open grid with slip {slip}, {table}, {reps} rollouts per (start, goal)"
+    out = student.call("rollout_goal_reaching", P, actions, starts, goals, horizon, rng(seed + 1), shown=shown)
     out = fb.array(out, checked=shown, name="reached", shape=starts.shape, kind="b", inputs=inputs)
     rate = out.reshape(S, S, reps).mean(-1)
     want = reach_probability(P, actions, horizon)
@@ -117,6 +123,14 @@ def test_q4_rollouts_reach_goals_at_the_exact_rate(student):
             rtol=0,
             inputs=inputs,
             expected_from="exact reaching probability, 5 standard errors allowed",
-            hint="success means s_t = g for some 1 <= t <= horizon: starting on the goal does not count, "
-            "and each step uses actions[s, g] of the current state",
+            hint="success means s_t = g for some 1 <= t <= horizon (exactly horizon steps): starting on the goal "
+            "does not count, and each step uses actions[s, g] of the current state",
         )
+
+
+@pytest.mark.points(4)
+def test_q4_rollouts_reach_goals_at_the_exact_rate(student):
+    """rollout_goal_reaching succeeds as often as the exact reaching probability (including start = goal pairs),
+    with slippery moves, and exactly as often as reachability says without them."""
+    _check_rollouts(student, slip=0.3, horizon=4, reps=400, seed=53)
+    _check_rollouts(student, slip=0.0, horizon=2, reps=5, seed=55, optimal=True)
