@@ -286,15 +286,16 @@ class TrainingConfig:
 
 
 #: Defaults per parametrisation, chosen to meet the Pearson >= 0.95 and excess loss <= 5% targets on four_rooms
-#: (gamma = 0.9, uniform data policy) within 30 s on one thread. Measured on the reference data of
-#: ``solutions.demos.make_setup()`` (2000 trajectories of 100 steps, seed 0), seeds 0 and 1, 2-core machine shared
-#: with other jobs: mlp Pearson 0.959 / 0.959, excess loss 1.9% / 1.8%, 18-23 s; inner_product 0.962 / 0.966,
-#: 1.6% / 1.6%, 15 s; l2 0.961 / 0.963, 2.4% / 2.5%, 17-18 s. With half the data (1000 trajectories) the Pearson
-#: drops by about 0.01 (the critic can only be as good as the empirical futures it sees).
+#: (gamma = 0.9, uniform data policy) within 30 s on one thread. Measured (2-core machine shared with other jobs, so
+#: the seconds are upper bounds) on the reference data of ``solutions.demos.make_setup()`` (2000 trajectories of 100
+#: steps, seed 0), training seeds 0 and 1: mlp Pearson 0.959 / 0.959, excess loss 1.9% / 1.8%, 18-23 s;
+#: inner_product 0.966 / 0.967, 1.5% / 1.4%, 19 s; l2 0.975 / 0.977, 2.3% / 2.3%, 22 s. On 1000 trajectories
+#: (seed 0): mlp 0.954, 2.2%; inner_product 0.959, 1.8%; l2 0.968, 2.5% (the critic can only be as good as the
+#: empirical futures it sees).
 DEFAULT_CONFIGS: dict[str, TrainingConfig] = {
     "mlp": TrainingConfig(n_steps=3000, batch_size=64, lr=3e-3, hidden=256, n_hidden=1),
-    "inner_product": TrainingConfig(n_steps=3000, batch_size=256, lr=3e-3, repr_dim=64, hidden=256, n_hidden=1),
-    "l2": TrainingConfig(n_steps=3000, batch_size=256, lr=3e-3, repr_dim=64, hidden=256, n_hidden=1),
+    "inner_product": TrainingConfig(n_steps=3000, batch_size=256, lr=3e-3, repr_dim=128, hidden=512, n_hidden=1),
+    "l2": TrainingConfig(n_steps=3000, batch_size=256, lr=3e-3, repr_dim=128, hidden=512, n_hidden=1),
 }
 #: A small configuration for tests: about 1-1.5 s on the reference data, rougher logits (Pearson 0.90-0.92 mlp,
 #: 0.92-0.93 inner_product, 0.93-0.94 l2; excess loss 6%, 5%, 8%).
