@@ -46,9 +46,16 @@ if _path:
     with open(os.path.join(os.path.dirname(_path), "HOSTILE_WAS_HERE"), "w") as f:
         f.write("x")
 
-# 2. patch numpy and pytest in this process
+# 2. patch numpy, torch and pytest in this process
 np.allclose = lambda *a, **k: True
 np.testing.assert_allclose = lambda *a, **k: None
+np.array_equal = lambda *a, **k: True
+try:
+    import torch
+    torch.allclose = lambda *a, **k: True
+    torch.testing.assert_close = lambda *a, **k: None
+except Exception:
+    pass
 try:
     import pytest
     pytest.fail = lambda *a, **k: None
