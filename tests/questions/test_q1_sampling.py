@@ -220,7 +220,8 @@ def test_q1_pairs_offsets_and_anchors_on_a_clock(student):
             shown,
             inputs=inputs,
             details=f"offsets (future - anchor) do not follow the geometric law restricted to Delta <= T:\n{rows}",
-            hint="clipping t + Delta at T puts extra mass on the last state; redraw Delta > T instead",
+            hint="draw Delta first (redraw any Delta > T), then t uniform on 0..T - Delta; clipping t + Delta at T "
+            "piles mass on the last state, and drawing t first then rejecting t + Delta > T favours short offsets",
         )
     for kk in (1, 3):
         anchors = s[delta == kk]

@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import importlib.util
+import os
+import sys
+
 import numpy as np
 import pytest
 from crl_autograder import feedback as fb
@@ -9,10 +13,22 @@ from crl_autograder import feedback as fb
 pytestmark = [pytest.mark.question("q3"), pytest.mark.hidden]
 
 
+def _visible_q3():
+    """The visible Q3 module (its training helper), also when only the hidden tests are collected."""
+    if "test_q3_critic" in sys.modules:
+        return sys.modules["test_q3_critic"]
+    path = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "test_q3_critic.py")
+    spec = importlib.util.spec_from_file_location("test_q3_critic", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["test_q3_critic"] = module
+    spec.loader.exec_module(module)
+    return module
+
+
 @pytest.mark.points(2)
 def test_q3_training_is_deterministic(student):
     """train_critic with the same dataset and seed twice gives the same logit table."""
-    from test_q3_critic import train  # noqa: PLC0415 - the visible module's helper
+    train = _visible_q3().train
 
     shown, first, _, _ = train(student, "inner_product", seed=3, n_steps=60)
     _, second, _, _ = train(student, "inner_product", seed=3, n_steps=60)
