@@ -153,7 +153,9 @@ def discounted_occupancy(P: np.ndarray, pi: np.ndarray, gamma: float) -> np.ndar
     system = np.eye(S) - gamma * _policy_rows(P_rows, pi).toarray()
     inverse = scipy.linalg.inv(system, overwrite_a=True, check_finite=False)
     # Scale the sparse factor, not the dense (S * A, S) result: one pass over the output fewer.
-    return np.asarray((P_rows * (1.0 - gamma)) @ inverse).reshape(S, A, S)
+    M = np.asarray((P_rows * (1.0 - gamma)) @ inverse).reshape(S, A, S)
+    # M >= 0 exactly; the solve can leave entries of about -1e-17 where M is 0 (unreachable states).
+    return np.maximum(M, 0.0, out=M)
 
 
 def marginal(M: np.ndarray, p_sa: np.ndarray) -> np.ndarray:

@@ -43,6 +43,15 @@ def test_occupancy_matches_truncated_power_series(slippery_rooms, gamma):
     np.testing.assert_allclose(M.sum(axis=-1), 1.0, atol=1e-12)
 
 
+def test_occupancy_is_never_negative_and_feeds_marginal():
+    # A deterministic policy leaves many states unreachable: M is 0 there, not -1e-17 from rounding.
+    env = gridworlds.make("four_rooms")
+    pi = np.eye(env.n_actions)[np.random.default_rng(0).integers(env.n_actions, size=env.n_states)]
+    M = exact.discounted_occupancy(env.P, pi, 0.9)
+    assert M.min() >= 0.0 and (M == 0).any()
+    exact.marginal(M, np.full((env.n_states, env.n_actions), 1 / (env.n_states * env.n_actions)))
+
+
 def test_occupancy_at_gamma_zero_is_the_next_state_distribution(slippery_rooms):
     env, pi = slippery_rooms
     np.testing.assert_allclose(exact.discounted_occupancy(env.P, pi, 0.0), env.P, atol=1e-15)
