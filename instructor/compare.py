@@ -56,6 +56,8 @@ class Config:
     length: int = 100
     steps: int | None = None  # None: the implementation's default for the parametrisation
     batch_size: int | None = 1024  # None: the implementation's default
+    repr_dim: int | None = 64  # l2 / inner_product representation size d; None: the implementation's default
+    hidden: int | None = 256  # hidden width of the critic's networks; None: the implementation's default
     seed: int = 0
     impl: str = "solutions"
     horizon: int = 100
@@ -83,6 +85,8 @@ def run(config: Config) -> dict[str, Any]:
         loss=config.loss,
         n_steps=config.steps,
         batch_size=config.batch_size,
+        repr_dim=config.repr_dim,
+        hidden=config.hidden,
         seed=config.seed,
         progress=config.progress,
         n_threads=config.threads,
@@ -187,6 +191,8 @@ def parse_args(argv: list[str] | None = None) -> tuple[Config, Path | None]:
     p.add_argument("--length", type=int, default=d.length, help="dataset: transitions per trajectory")
     p.add_argument("--steps", type=int, default=d.steps, help="training steps (default: the implementation's)")
     p.add_argument("--batch-size", type=int, default=d.batch_size, help="pairs per training batch (B)")
+    p.add_argument("--repr-dim", type=int, default=d.repr_dim, help="representation size d (l2, inner_product)")
+    p.add_argument("--hidden", type=int, default=d.hidden, help="hidden width of the critic's networks")
     p.add_argument("--seed", type=int, default=d.seed, help="seeds the data and the training run")
     p.add_argument("--impl", default=d.impl, help="implementation: solutions, assignment, or a student's directory")
     p.add_argument("--horizon", type=int, default=d.horizon, help="steps allowed to reach a goal")
