@@ -1,6 +1,6 @@
 """How fast does the contrastive critic reach the exact ratio, and how do the metrics move with the data size?
 
-    python benchmarks/critic_training.py                      # both studies, figure in benchmarks/out/
+    python benchmarks/critic_training.py                      # both studies, results in benchmarks/results/
     python benchmarks/critic_training.py --study time --parametrisations l2
 
 *time*: for each parametrisation, training runs of doubling length (``--steps`` 125, 250, ... up to the budget); each
@@ -89,7 +89,7 @@ def main() -> None:
     p.add_argument("--sizes", type=int, nargs="+", default=[100, 300, 1000, 3000], help="numbers of trajectories")
     p.add_argument("--sweep-parametrisation", default="mlp")
     p.add_argument("--threads", type=int, default=1)
-    p.add_argument("--out", type=Path, default=Path("benchmarks/out"))
+    p.add_argument("--out", type=Path, default=Path("benchmarks/results"))
     args = p.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     results = {}
