@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -38,6 +41,13 @@ def test_registered_ids_make_the_layout(name):
         assert not terminated
         steps += 1
     assert steps == 100
+
+
+def test_gymnasium_make_imports_the_package_itself():
+    # "module:id" makes gymnasium import gridworlds first, so scripts need no import of their own.
+    code = "import gymnasium as gym; print(gym.make('gridworlds:gridworlds/Maze-v0').unwrapped.n_states)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120)
+    assert out.stdout.strip() == str(gridworlds.make("maze").n_states)
 
 
 def test_layout_sizes():
