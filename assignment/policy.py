@@ -149,20 +149,12 @@ def goal_reaching_rate(P: np.ndarray, actions: np.ndarray, horizon: int, n_rollo
 def exact_reaching_probability(P: np.ndarray, actions: np.ndarray, horizon: int) -> np.ndarray:
     """``Pr(s_t = g for some 1 <= t <= horizon | s_0 = s)`` under the action table, exactly, ``(S, G)`` (given).
 
-    For each goal the goal is made absorbing after arrival: ``h_k(s) = sum_x P[s, a_sg, x] (1[x = g] + 1[x != g]
-    h_{k-1}(x))`` with ``h_0 = 0``, for all goals at once. The independent truth for ``rollout_goal_reaching``.
+    The goal is made absorbing after arrival and the arrival probability propagated ``horizon`` steps
+    (``gridworlds.exact.reach_probability``). The independent truth for ``rollout_goal_reaching``.
     """
-    P = np.asarray(P, dtype=np.float64)
-    actions = np.asarray(actions, dtype=np.int64)
-    S = P.shape[0]
-    # T[g, s, x] = P[s, actions[s, g], x]
-    T = P[np.arange(S)[None, :], actions.T]  # (G, S, S)
-    hit = T[np.arange(S), :, np.arange(S)]  # (G, S): one-step probability of landing on g
-    not_goal = 1.0 - np.eye(S)  # [g, x]
-    h = np.zeros((S, S))  # [g, s]
-    for _ in range(horizon):
-        h = hit + np.einsum("gsx,gx->gs", T, not_goal * h)
-    return h.T
+    from gridworlds import exact
+
+    return exact.reach_probability(P, np.asarray(actions, dtype=np.int64), int(horizon))
 
 
 # -- Q4.3 the outer loop --------------------------------------------------------------------------------------------
