@@ -3,12 +3,13 @@
     python benchmarks/critic_training.py                      # both studies, results in benchmarks/results/
     python benchmarks/critic_training.py --study time --parametrisations l2
 
-*time*: for each parametrisation, training runs of doubling length (``--steps`` 125, 250, ... up to the budget); each
-run starts from scratch with the learning-rate schedule spread over its own length. Reported: the wall time of the
-shortest run whose weighted Pearson reaches ``--target`` (0.95), with that run's excess loss and reach rate.
+*time*: for each parametrisation with its default hyperparameters (``solutions.critic.DEFAULT_CONFIGS``) on 2000
+trajectories, training runs of doubling length (125, 250, ... steps up to ``--max-steps``); each run starts from
+scratch with the learning-rate schedule spread over its own length. Reported: the wall time of the shortest run whose
+weighted Pearson reaches ``--target`` (0.95), with that run's excess loss and reach rate.
 
-*data*: the default training run on datasets of increasing size (number of trajectories of length 100); a plot of
-Pearson, excess loss and reach rate against the number of transitions.
+*data*: crl-compare's default training run (l2, batch 1024, 2000 steps) on datasets of increasing size (trajectories
+of length 100); a plot of Pearson, excess loss and reach rate against the number of transitions.
 
 One process, one torch thread (``--threads``): run nothing else heavy at the same time, timings are wall-clock.
 """
@@ -22,12 +23,16 @@ from pathlib import Path
 from instructor.compare import Config, run
 
 
-def time_to_target(parametrisations, target, max_steps, threads):
+def time_to_target(parametrisations, target, max_steps, threads, n_trajectories, max_excess=0.05):
+    """Doubling runs until Pearson >= target *and* excess loss <= max_excess (Pearson alone ignores offset and
+    scale: an l2 critic whose bias has not caught up correlates well but is a poor classifier)."""
     rows = []
     for parametrisation in parametrisations:
-        steps, hit = 125, None
-        while steps <= max_steps:
-            config = Config(parametrisation=parametrisation, steps=steps, threads=threads, progress=False)
+        steps, first_pearson, first_both = 125, None, None
+        while steps <= max_steps and first_both is None:
+            # The implementation's own hyperparameters for this parametrisation; only the length varies.
+            config = Config(parametrisation=parametrisation, steps=steps, threads=threads, progress=False,
+                            n_trajectories=n_trajectories, batch_size=None, repr_dim=None, hidden=None)
             metrics = run(config)["metrics"]
             keys = ("pearson", "excess_loss", "reach_rate_learned", "train_seconds")
             row = {"parametrisation": parametrisation, "steps": steps, **{k: metrics[k] for k in keys}}
@@ -35,12 +40,19 @@ def time_to_target(parametrisations, target, max_steps, threads):
                   f"Pearson {row['pearson']:.4f}  excess {100 * row['excess_loss']:5.2f}%  "
                   f"reach {100 * row['reach_rate_learned']:5.1f}%", flush=True)
             rows.append(row)
-            if metrics["pearson"] >= target:
-                hit = row
-                break
+            if first_pearson is None and metrics["pearson"] >= target:
+                first_pearson = row
+            if metrics["pearson"] >= target and metrics["excess_loss"] <= max_excess:
+                first_both = row
             steps *= 2
-        rows.append({"parametrisation": parametrisation, "reached": hit is not None,
-                     "seconds_to_target": None if hit is None else hit["train_seconds"]})
+        summary = {
+            "parametrisation": parametrisation,
+            "seconds_to_pearson": None if first_pearson is None else first_pearson["train_seconds"],
+            "seconds_to_pearson_and_excess": None if first_both is None else first_both["train_seconds"],
+        }
+        print(f"  {parametrisation:>13}: Pearson >= {target} after {summary['seconds_to_pearson']} s; "
+              f"also excess <= {100 * max_excess:.0f}% after {summary['seconds_to_pearson_and_excess']} s", flush=True)
+        rows.append(summary)
     return rows
 
 
@@ -86,21 +98,26 @@ def main() -> None:
     p.add_argument("--parametrisations", nargs="+", default=["mlp", "inner_product", "l2"])
     p.add_argument("--target", type=float, default=0.95)
     p.add_argument("--max-steps", type=int, default=8000)
-    p.add_argument("--sizes", type=int, nargs="+", default=[100, 300, 1000, 3000], help="numbers of trajectories")
-    p.add_argument("--sweep-parametrisation", default="mlp")
+    p.add_argument("--n-trajectories", type=int, default=2000, help="data for the time study")
+    p.add_argument("--sizes", type=int, nargs="+", default=[1000, 3000, 10000, 30000], help="numbers of trajectories")
+    p.add_argument("--sweep-parametrisation", default="l2")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--out", type=Path, default=Path("benchmarks/results"))
     args = p.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     results = {}
     if args.study in ("time", "both"):
-        print(f"time to weighted Pearson >= {args.target} (four_rooms, gamma 0.9, 1000 x 100 transitions)")
-        results["time"] = time_to_target(args.parametrisations, args.target, args.max_steps, args.threads)
+        print(f"time to weighted Pearson >= {args.target} (four_rooms, gamma 0.9, {args.n_trajectories} x 100 "
+              "transitions, each parametrisation's default hyperparameters)")
+        results["time"] = time_to_target(args.parametrisations, args.target, args.max_steps, args.threads,
+                                         args.n_trajectories)
     if args.study in ("data", "both"):
-        print(f"metrics against dataset size ({args.sweep_parametrisation}, default training run)")
+        print(f"metrics against dataset size ({args.sweep_parametrisation}, crl-compare's training run)")
         results["data"] = data_sweep(args.sizes, args.sweep_parametrisation, args.threads)
         plot_sweep(results["data"], args.out / "metrics_vs_data.png")
-    (args.out / "critic_training.json").write_text(json.dumps(results, indent=2) + "\n")
+    path = args.out / "critic_training.json"
+    previous = json.loads(path.read_text()) if path.exists() else {}  # one study keeps the other's last results
+    path.write_text(json.dumps({**previous, **results}, indent=2) + "\n")
     print(f"wrote {args.out}")
 
 
