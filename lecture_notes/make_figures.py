@@ -199,33 +199,6 @@ def exact_policy_iteration(P: np.ndarray, gamma: float):
     return tables, [exact.goal_values(P, actions, gamma) for actions in tables]
 
 
-def _draw_policy(env, actions: np.ndarray, ax: plt.Axes, goal: int, title: str) -> None:
-    """Arrows for an ``(S,)`` action table on a map drawn by ``plotting.plot_state_values`` (a dot for stay).
-
-    Drawn here rather than with ``plotting.plot_policy``, whose arrows currently point the wrong way vertically on
-    ``imshow`` axes (rows grow downwards there, so a row step of ``+1`` must be drawn as ``+1`` in data y)."""
-    base = env.unwrapped
-    rows, cols = base.cells[:, 0], base.cells[:, 1]
-    delta = np.asarray(base.ACTION_DELTAS)[actions]  # (S, 2) (row, col) steps
-    moving = np.any(delta != 0, axis=1)
-    ax.quiver(
-        cols[moving],
-        rows[moving],
-        delta[moving, 1],
-        delta[moving, 0],
-        color="white",
-        angles="xy",
-        scale_units="xy",
-        scale=1.6,
-        width=0.006,
-        pivot="middle",
-    )
-    ax.plot(cols[~moving], rows[~moving], "o", color="white", markersize=3)
-    r, c = base.cells[goal]
-    ax.plot(c, r, "*", color="gold", markersize=14, markeredgecolor="black")
-    ax.set_title(title)
-
-
 def figure_policy_iteration(out_dir: Path) -> Path:
     env, base, pi, M, _ = _uniform_setup()
     tables, values = exact_policy_iteration(base.P, GAMMA)
@@ -255,7 +228,7 @@ def figure_policy_iteration(out_dir: Path) -> Path:
         (axes[2], len(tables) - 1, f"converged (iteration {len(tables)}): optimal"),
     ):
         plotting.plot_state_values(env, values[k][:, goal], ax, vmin=0, vmax=1, label=r"$V_g(s)$")
-        _draw_policy(env, tables[k][:, goal], ax, goal, name)
+        plotting.plot_policy(env, tables[k][:, goal], ax, goal=goal, title=name, color="white")
     return _save(fig, out_dir, "policy_iteration")
 
 
