@@ -98,9 +98,11 @@ def collect_trajectories(
     rng = np.random.default_rng(int(seed))
     n, T = int(n_trajectories), int(length)
 
-    pi_arr = np.asarray(pi) if type(pi).__module__.split(".")[0] != "torch" else pi
-    is_action_table = np.ndim(pi_arr) == 2 and np.issubdtype(np.asarray(pi_arr).dtype, np.integer)
-    goal_conditioned = np.ndim(pi_arr) == 3 or is_action_table
+    if type(pi).__module__.split(".")[0] == "torch":
+        raise TypeError("pi must be a numpy array, got a torch tensor; convert it with .detach().cpu().numpy()")
+    pi_arr = np.asarray(pi)
+    is_action_table = pi_arr.ndim == 2 and np.issubdtype(pi_arr.dtype, np.integer)
+    goal_conditioned = pi_arr.ndim == 3 or is_action_table
     if goal_conditioned:
         table = _goal_policy_table(pi_arr, S, A)  # (S, G, A)
         if goals is None:

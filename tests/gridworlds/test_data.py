@@ -97,3 +97,9 @@ def test_bad_input_is_a_clear_error(env, kwargs, message):
     args = {"pi": uniform_policy(104, 5), "n_trajectories": 3, "length": 4, "seed": 0, **kwargs}
     with pytest.raises(ValueError, match=message):
         collect_trajectories(env, **args)
+
+
+def test_torch_policy_is_a_clear_type_error(env):
+    torch = pytest.importorskip("torch")
+    with pytest.raises(TypeError, match="numpy array, got a torch tensor"):
+        collect_trajectories(env, torch.full((104, 5), 0.2, dtype=torch.float64), 3, 4, seed=0)
