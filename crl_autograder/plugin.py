@@ -151,6 +151,7 @@ def _in_hidden_folder(item: pytest.Item) -> bool:
     return QUESTIONS_FOLDER in folders and HIDDEN_FOLDER in folders[folders.index(QUESTIONS_FOLDER) :]
 
 
+@pytest.hookimpl(tryfirst=True)  # before -k/-m deselect, so the points check below sees every collected test
 def pytest_collection_modifyitems(session: pytest.Session, config: pytest.Config, items: list[pytest.Item]) -> None:
     st = _state(config)
     problems = []
@@ -185,9 +186,29 @@ def pytest_collection_modifyitems(session: pytest.Session, config: pytest.Config
             doc=doc[0] if doc else "",
             number=f"{q[1:]}.{counters[q]}",
         )
+    problems += _points_against_registry(st.tests.values())
     if problems:
         raise pytest.UsageError("malformed graded tests:\n" + "\n".join(problems))
     # Deselected tests (e.g. by -k) are dropped after this hook; keep only the ones that will run.
+
+
+def _points_against_registry(graded: Any) -> list[str]:
+    """The registry's points are the truth: a question's collected tests may never add up to more, and when both
+    its visible and its hidden tests are collected (the graded suite, not the release or one file) exactly to them."""
+    total: dict[str, float] = {}
+    kinds: dict[str, set[bool]] = {}
+    for g in graded:
+        total[g.question] = total.get(g.question, 0.0) + g.points
+        kinds.setdefault(g.question, set()).add(g.hidden)
+    problems = []
+    for q, points in total.items():
+        want = QUESTION_POINTS[q]
+        if points > want or (kinds[q] == {True, False} and points != want):
+            problems.append(
+                f"{q}: the collected tests' @pytest.mark.points add up to {points:g}, but crl_autograder/registry.py "
+                f"gives {q} {want} points; change the marks or the registry so that visible + hidden = {want}"
+            )
+    return problems
 
 
 def pytest_deselected(items: list[pytest.Item]) -> None:

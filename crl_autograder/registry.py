@@ -24,6 +24,9 @@ class Question:
     points: int  #: the full marks of the question
     summary: str  #: what students build, one line (README tables)
     parts: tuple[str, ...]  #: the student parts: functions (or ``Class.method``) with a solution block
+    #: the understanding parts among ``parts``: derivations or constructions whose answer no shipped text prints
+    #: (``tests/test_registry.py`` checks the reference values on the graded inputs against every shipped text)
+    understanding: tuple[str, ...] = ()
     extra_credit: bool = False  #: graded, but outside the course total
     minutes: int = 0  #: course staff's estimate of the working time for a student who knows RL (the handout)
 
@@ -56,6 +59,7 @@ QUESTIONS: tuple[Question, ...] = (
             "monte_carlo_occupancy",
             "trajectory_end_bias",
         ),
+        understanding=("trajectory_end_bias",),
         minutes=60,
     ),
     Question(
@@ -65,6 +69,7 @@ QUESTIONS: tuple[Question, ...] = (
         15,
         "`R = M / m`, `C* = R / (1 + R)`, the exact expected loss",
         ("future_marginal", "density_ratio", "bayes_optimal_classifier", "expected_bce", "plain_mean_optimum"),
+        understanding=("plain_mean_optimum",),
         minutes=40,
     ),
     Question(
@@ -81,6 +86,7 @@ QUESTIONS: tuple[Question, ...] = (
             "contrastive_step_loss",
             "infonce_offset",
         ),
+        understanding=("infonce_offset",),
         minutes=75,
     ),
     Question(
@@ -96,6 +102,7 @@ QUESTIONS: tuple[Question, ...] = (
             "collect_with_extracted_policy",
             "deterministic_goal_values",
         ),
+        understanding=("deterministic_goal_values",),
         minutes=60,
     ),
     Question(
@@ -105,6 +112,7 @@ QUESTIONS: tuple[Question, ...] = (
         15,
         "pairwise L2 logits, planning in representation space, waypoints",
         ("l2_logits", "greedy_action_in_representation", "l2_as_inner_product", "interpolate", "nearest_states"),
+        understanding=("l2_as_inner_product",),
         minutes=40,
     ),
     Question(
@@ -114,6 +122,7 @@ QUESTIONS: tuple[Question, ...] = (
         15,
         "Q functions for reward-labelled states, goal sets, good and bad outcomes",
         ("goal_set_rewards", "outcome_rewards", "q_from_samples", "q_standard_error"),
+        understanding=("q_standard_error",),
         minutes=35,
     ),
     Question(
@@ -123,6 +132,7 @@ QUESTIONS: tuple[Question, ...] = (
         15,
         "the TD loss, the target policy's next action, the successor representation by TD (extra credit)",
         ("next_actions", "td_loss", "sr_td_update", "critical_noise_std"),
+        understanding=("critical_noise_std",),
         extra_credit=True,
         minutes=60,
     ),

@@ -91,7 +91,7 @@ def test_meta_catalogue_has_three_mistakes_per_question():
 
 def test_meta_catalogue_covers_every_student_part():
     """Every student part of the registry has at least one catalogued mistake, and every mistake names its cause."""
-    covered = {(m.question, target) for m in CATALOGUE for target in m.replacements}
+    covered = {(m.question, target) for m in CATALOGUE for target in m.parts}
     missing = sorted((q.id, part) for q in QUESTIONS for part in q.parts if (q.id, part) not in covered)
     assert not missing, f"student parts without a catalogued mistake: {missing}"
     assert all(m.cause.strip() for m in CATALOGUE), [m.id for m in CATALOGUE if not m.cause.strip()]
