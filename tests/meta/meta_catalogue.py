@@ -1,8 +1,8 @@
 """A catalogue of wrong implementations: the mistakes students really make, at least three per question.
 
-The entries live in ``mutants/qN.py``, one module per question. Each ``Mutant`` edits the reference solution's text
-inside a student part, or replaces whole functions (or methods, ``Class.method``) with a wrong version; ``build`` writes a submission directory holding the mutated module and the reference's other
-modules. The meta-tests grade each one and require it to lose points on its own question and only there.
+The entries live in ``mutants/qN.py``, one module per question. Each ``Mutant`` edits the reference solution's
+text inside a student part, or replaces whole functions (or methods, ``Class.method``) with a wrong version;
+``build`` writes a submission directory holding the mutated module and the reference's other modules. The meta-tests grade each one and require it to lose points on its own question and only there.
 """
 
 from __future__ import annotations
@@ -21,7 +21,6 @@ SOLUTIONS = os.path.join(REPO, "solutions")
 def _span(source: str, target: str) -> tuple[int, int, str]:
     """Lines ``[start, end)`` of function ``target`` (``Class.method`` allowed) in ``source``, and its indent."""
     tree = ast.parse(source)
-    lines = source.splitlines(keepends=True)
     parts = target.split(".")
     body, indent = tree.body, ""
     node = None
