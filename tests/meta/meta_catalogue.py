@@ -2,7 +2,8 @@
 
 The entries live in ``mutants/qN.py``, one module per question. Each ``Mutant`` edits the reference solution's
 text inside a student part, or replaces whole functions (or methods, ``Class.method``) with a wrong version;
-``build`` writes a submission directory holding the mutated module and the reference's other modules. The meta-tests grade each one and require it to lose points on its own question and only there.
+``build`` writes a submission directory holding the mutated module and the reference's other modules.
+The meta-tests grade each one and require it to lose points on its own question and only there.
 """
 
 from __future__ import annotations

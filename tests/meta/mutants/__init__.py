@@ -16,7 +16,8 @@ from crl_autograder.registry import QUESTIONS
 @dataclass(frozen=True)
 class Mutant:
     """One wrong implementation (or, in ``ALTERNATIVES``, one correct variant). ``cause``: a key phrase that the
-    failing feedback must contain, so that the student is told the real cause (``test_meta_grading`` asserts it, case-insensitively)."""
+    failing feedback must contain, so that the student is told the real cause (``test_meta_grading`` asserts
+    it, case-insensitively)."""
 
     id: str
     question: str
