@@ -108,5 +108,4 @@ def nearest_states(points, psi_all):
     ),
 ]
 
-ALTERNATIVES: list[M] = [
-]
+ALTERNATIVES: list[M] = []

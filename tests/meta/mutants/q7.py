@@ -111,5 +111,4 @@ def critical_noise_std(gamma):
     ),
 ]
 
-ALTERNATIVES: list[M] = [
-]
+ALTERNATIVES: list[M] = []
