@@ -14,12 +14,21 @@ submission manages to change, the next one is graded by the grader as it was. Be
 grader's installed tree and Python's start-up hooks are compared with their state at start-up, and each
 submission's own copy after its run: every change is reported with the submission(s) that may have made it (exit
 status 3). The CSV has one row per student: ``student, q1, ..., total``.
+
+**Resuming.** Everything a run writes lies in its ``--out`` folder: each submission's results (``<student>.json``,
+written atomically when its grading has finished) and, while it is graded, its working folder
+(``.crl-grade-work/<student>/``: the grader copy, pytest's temporary files, the workers' homes). Each results file
+records a digest of what was graded (the submission's files as the grader copies them, the grader's files, the
+options). A rerun into the same folder skips every submission whose results carry the digest it would have now,
+so after an interruption (even ``kill -9``) a rerun grades only what was not finished, and a changed submission
+(or grader) is graded again; ``--regrade`` grades everything.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import hashlib
 import json
 import os
 import shutil
@@ -28,11 +37,13 @@ import subprocess
 import sys
 import tempfile
 import threading
+import time
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
 
 from crl_autograder import QUESTION_MODULES, confine, integrity
-from crl_autograder.submission import find_submissions, grader_tree
+from crl_autograder.sandbox import CONFINE_ENV, CONFINE_MODES
+from crl_autograder.submission import MAX_SUBMISSION_FILE_BYTES, find_submissions, grader_tree
 
 QUESTIONS = tuple(QUESTION_MODULES)
 #: Runs pytest with the pristine copy first on the path and the interpreter's package folders after it, without
@@ -41,6 +52,8 @@ BOOTSTRAP = (
     "import json, os, sys; sys.path[:0] = [os.getcwd()]; sys.path += json.loads(sys.argv[1]); "
     "import pytest; sys.exit(pytest.main(sys.argv[2:]))"
 )
+#: The folder (inside ``--out``) of the submissions being graded; what a killed run leaves there is removed by the next.
+WORK_DIR = ".crl-grade-work"
 
 
 class Watch:
@@ -86,6 +99,44 @@ def _end_with_us() -> None:
         pass
 
 
+def submission_digest(directory: Path, watch: Watch, options: dict) -> str:
+    """sha256 of what grading ``directory`` depends on: its files as ``copy_submission`` takes them (top-level,
+    not hidden, no links, within the size cap), the grader's files and the options."""
+    h = hashlib.sha256()
+    h.update(json.dumps({"grader": watch.digest, "options": options}, sort_keys=True).encode())
+    try:
+        names = sorted(os.listdir(directory))
+    except OSError:
+        names = []
+    for name in names:
+        path = Path(directory) / name
+        if name.startswith(".") or path.is_symlink() or not path.is_file():
+            continue
+        if path.stat().st_size > MAX_SUBMISSION_FILE_BYTES:
+            continue
+        h.update(f"\0{name}\0".encode())
+        h.update(hashlib.sha256(path.read_bytes()).digest())
+    return h.hexdigest()
+
+
+def already_graded(json_path: Path, digest: str) -> dict | None:
+    """The results in ``json_path`` if they were written, complete, for this very digest (else None)."""
+    try:
+        with open(json_path) as f:
+            results = json.load(f)
+    except (OSError, json.JSONDecodeError):
+        return None
+    done = results.get("extra_data", {}).get("crl_grade", {}) if isinstance(results, dict) else {}
+    return results if isinstance(done, dict) and done.get("digest") == digest else None
+
+
+def _write_atomically(path: Path, data: dict) -> None:
+    part = path.with_name(f".{path.name}.part")
+    with open(part, "w") as f:
+        json.dump(data, f, indent=1)
+    os.replace(part, path)
+
+
 def grade_one(
     directory: Path,
     json_path: Path,
@@ -96,34 +147,51 @@ def grade_one(
     confine: str = "auto",
     questions: list[str] | None = None,
     wall_timeout: float = 1800,
+    digest: str = "",
 ) -> dict:
-    """Grade one submission from its own pristine grader copy; return its results.json (a zero result if pytest
-    itself failed), with what it changed in its copy under ``extra_data.crl_grade``."""
+    """Grade one submission from its own pristine grader copy; write its results.json to ``json_path`` (a zero
+    result if pytest itself failed) once finished, with what it changed in its copy, the digest of what was graded
+    and its wall time under ``extra_data.crl_grade``. Its working folder lies beside ``json_path``."""
     watch.check(name, "before")
-    work = Path(tempfile.mkdtemp(prefix=f"crl-grade-{name}-"))
+    started = time.perf_counter()
+    work = json_path.parent / WORK_DIR / name
+    shutil.rmtree(work, ignore_errors=True)
+    (work / "tmp").mkdir(parents=True)
     copy = watch.pristine_copy(work / "grader")
+    running = work / "results.json"  # pytest rewrites it after every test; json_path only ever holds final results
     cmd = [sys.executable, "-I", "-S", "-B", "-c", BOOTSTRAP, json.dumps(watch.python_path), "tests/questions"]
-    cmd += [f"--impl={Path(directory).resolve()}", f"--gradescope-json={json_path}", "-q", "-p", "no:cacheprovider"]
+    cmd += [f"--impl={Path(directory).resolve()}", f"--gradescope-json={running}", "-q", "-p", "no:cacheprovider"]
     cmd += [f"--grader-timeout-scale={timeout_scale}", f"--grader-confine={confine}"]
     cmd += ["-k", " or ".join(questions)] if questions else []
-    env = dict(os.environ, OMP_NUM_THREADS="1", MKL_NUM_THREADS="1", MPLBACKEND="Agg")
+    # TMPDIR: the plugin's submission folder and the workers' homes land in ``work``, which a later run removes even
+    # when this one was killed.
+    env = dict(os.environ, OMP_NUM_THREADS="1", MKL_NUM_THREADS="1", MPLBACKEND="Agg", TMPDIR=str(work / "tmp"))
+    env["MPLCONFIGDIR"] = str(work / "tmp")
     try:
-        subprocess.run(
+        proc = subprocess.run(
             cmd, cwd=copy, capture_output=True, text=True, timeout=wall_timeout, env=env, preexec_fn=_end_with_us
         )
+        said = proc.stdout[-2000:] + proc.stderr[-2000:]
     except subprocess.TimeoutExpired:
-        pass
+        said = f"pytest did not finish within {wall_timeout:g} s"
     own = integrity.changes(watch.digest, integrity.snapshot({rel: copy / rel for rel in watch.parts}, True))
-    shutil.rmtree(work, ignore_errors=True)
     shared = watch.check(name, "after")
     try:
-        with open(json_path) as f:
+        with open(running) as f:
             results = json.load(f)
+        finished = True
     except (OSError, json.JSONDecodeError):
+        finished = False
         results = {"score": 0.0, "tests": [], "output": "grading failed to produce results"}
-    results.setdefault("extra_data", {})["crl_grade"] = {"changed_its_grader_copy": own, "shared_changes": shared}
-    with open(json_path, "w") as f:
-        json.dump(results, f, indent=1)
+        results["extra_data"] = {"pytest_output": said}  # staff only: why (a broken grader tree, say)
+    shutil.rmtree(work, ignore_errors=True)
+    results.setdefault("extra_data", {})["crl_grade"] = {
+        "changed_its_grader_copy": own,
+        "shared_changes": shared,
+        "digest": digest if finished else "",  # a failed grading is not skipped by the next run
+        "seconds": round(time.perf_counter() - started, 3),
+    }
+    _write_atomically(json_path, results)
     return results
 
 
@@ -184,37 +252,50 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--questions", nargs="+", metavar="Q", help="grade only these questions (q1 q3 ...)")
     parser.add_argument(
         "--confine",
-        default=os.environ.get("CRL_GRADER_CONFINE", "auto"),
-        help="kernel protections of the workers: auto (default), no-namespaces, no-landlock, none (tests only)",
+        choices=CONFINE_MODES,
+        default=os.environ.get(CONFINE_ENV, "auto"),
+        help=f"kernel protections of the workers: auto (default), no-namespaces, no-landlock, none (tests only); "
+        f"env {CONFINE_ENV}",
     )
+    parser.add_argument("--regrade", action="store_true", help="grade again what --out already holds results of")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
 
     submissions = find_submissions(args.submissions)
     if args.json and len(submissions) != 1:
         parser.error("--json is for one submission; use --out DIR for several")
-    watch = Watch()  # before any submission runs
-    out_dir = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="crl-grade-"))
-    out_dir.mkdir(parents=True, exist_ok=True)
-    results: dict[str, dict] = {}
-    from tqdm.auto import tqdm
-
-    bar = tqdm(
-        total=len(submissions), desc="grading", unit="submission", disable=args.no_progress or len(submissions) < 2
-    )
     unknown = set(args.questions or []) - set(QUESTIONS)
     if unknown:
         parser.error(f"unknown questions {sorted(unknown)}: expected some of {list(QUESTIONS)}")
+    watch = Watch()  # before any submission runs
+    out_dir = Path(args.out).resolve() if args.out else Path(tempfile.mkdtemp(prefix="crl-grade-"))
+    out_dir.mkdir(parents=True, exist_ok=True)
+    shutil.rmtree(out_dir / WORK_DIR, ignore_errors=True)  # what an interrupted run left
     options = {"timeout_scale": args.timeout_scale, "confine": args.confine, "questions": args.questions}
+    results: dict[str, dict] = {}
+    todo = []
+    for name, path in submissions:
+        digest = submission_digest(Path(path), watch, options)
+        done = None if args.regrade else already_graded(out_dir / f"{name}.json", digest)
+        if done is not None:
+            results[name] = done
+        else:
+            todo.append((name, path, digest))
+    if results:
+        print(f"{len(results)} of {len(submissions)} already graded in {out_dir} with these files: skipped")
+    from tqdm.auto import tqdm
+
+    bar = tqdm(total=len(todo), desc="grading", unit="submission", disable=args.no_progress or len(todo) < 2)
     with ThreadPoolExecutor(max_workers=max(1, args.jobs)) as pool:
         futures = {
-            pool.submit(grade_one, Path(path), out_dir / f"{name}.json", watch, name, **options): name
-            for name, path in submissions
+            pool.submit(grade_one, Path(path), out_dir / f"{name}.json", watch, name, digest=digest, **options): name
+            for name, path, digest in todo
         }
         for fut in as_completed(futures):
             results[futures[fut]] = fut.result()
             bar.update(1)
     bar.close()
+    shutil.rmtree(out_dir / WORK_DIR, ignore_errors=True)
 
     rows = _print_table(submissions, results)
     if args.csv:
