@@ -179,11 +179,11 @@ def grade_one(
     try:
         with open(running) as f:
             results = json.load(f)
-        finished = True
     except (OSError, json.JSONDecodeError):
-        finished = False
         results = {"score": 0.0, "tests": [], "output": "grading failed to produce results"}
-        results["extra_data"] = {"pytest_output": said}  # staff only: why (a broken grader tree, say)
+    finished = bool(results.get("tests"))  # no test at all: the grader failed (collection), not the student
+    if not finished:
+        results.setdefault("extra_data", {})["pytest_output"] = said  # staff only: why (a broken grader tree, say)
     shutil.rmtree(work, ignore_errors=True)
     results.setdefault("extra_data", {})["crl_grade"] = {
         "changed_its_grader_copy": own,
