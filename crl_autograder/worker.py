@@ -110,6 +110,8 @@ def _serve(submission_dir: str, module_name: str, req_fd: int, resp_fd: int, pro
     _write_all(resp_fd, wire.encode({"hello": protections}))
     from crl_autograder import probes
 
+    guard = _call_guard(submission_dir)
+    guard.install()  # before the student's module is imported: its top level is guarded too
     # The student's code must not read the request pipe by accident: stdin is /dev/null (the parent set it).
     loader = probes.StudentModule(submission_dir, module_name)
     while True:
@@ -118,11 +120,25 @@ def _serve(submission_dir: str, module_name: str, req_fd: int, resp_fd: int, pro
             request = wire.decode_body(_read_exact(req_fd, wire.read_length(prefix)))
         except EOFError:
             return
-        _write_all(resp_fd, _answer(probes, wire, loader, request))
+        _write_all(resp_fd, _answer(probes, wire, loader, request, guard))
 
 
-def _answer(probes: Any, wire: Any, loader: Any, request: dict) -> bytes:
-    """Run one probe with the student's prints captured; the encoded response frame."""
+def _call_guard(submission_dir: str) -> Any:
+    """The delegation guard of this worker (``delegation.Guard``), from the registry's parts and allowed helpers."""
+    from crl_autograder import delegation, registry
+
+    return delegation.Guard(
+        submission_dir,
+        parts_by_file={q.filename: q.parts for q in registry.QUESTIONS},
+        allowed={(q.filename, part): names for q in registry.QUESTIONS for part, names in q.allowed_helpers.items()},
+        question_by_file={q.filename: q.number for q in registry.QUESTIONS},
+        package_dirs=delegation.package_dirs(),
+    )
+
+
+def _answer(probes: Any, wire: Any, loader: Any, request: dict, guard: Any) -> bytes:
+    """Run one probe with the student's prints captured; the encoded response frame. A call the delegation guard
+    refused fails the whole request, even if the student's code caught the error."""
     capture = _BoundedText(CAPTURE_CHARS)
     saved = sys.stdout, sys.stderr
     sys.stdout = sys.stderr = capture
@@ -136,6 +152,13 @@ def _answer(probes: Any, wire: Any, loader: Any, request: dict) -> bytes:
         response = {"ok": False, "error": probes.describe_exception(err, loader.directory, where="probe")}
     finally:
         sys.stdout, sys.stderr = saved
+    intact = guard.intact()
+    refusals = guard.take_refusals()
+    if refusals:
+        response = {"ok": False, "error": refusals[0]}
+    elif not intact:
+        message = "the grader's delegation guard was switched off while your code ran; the result is not graded"
+        response = {"ok": False, "error": {"kind": "call", "type": "GuardRemoved", "message": message}}
     response["stdout"] = capture.getvalue()
     response["seconds"] = time.perf_counter() - start
     try:
