@@ -29,8 +29,8 @@ import torch
 from torch.nn import functional as F
 
 from scaffolding.checks import check_square_logits
+from scaffolding.config import DEFAULT_CONFIGS, FAST_CONFIGS, LOSSES, TrainingConfig, resolve_config
 from scaffolding.networks import PARAMETRISATIONS, CriticBase
-from scaffolding.training import DEFAULT_CONFIGS, FAST_CONFIGS, LOSSES, TrainingConfig, resolve_config
 from scaffolding.training import train_critic as _train
 
 __all__ = ["PARAMETRISATIONS", "LOSSES", "DEFAULT_CONFIGS", "FAST_CONFIGS", "TrainingConfig", "resolve_config"]
@@ -150,11 +150,13 @@ def train_critic(
     or ``None`` come from the preset (``"default"`` or ``"fast"``) of the parametrisation. ``sampler`` defaults to
     ``sampling.sample_positive_pairs``. Returns ``(critic, log)``.
     """
-    config = resolve_config(settings.pop("parametrisation", None) or "mlp", preset, **settings)
-    return _train(dataset, config, critic_module=sys.modules[__name__], sampler=sampler, progress=progress)
+    config = resolve_config(settings.pop("parametrisation", None), preset, **settings)
+    if sampler is None:
+        from .sampling import sample_positive_pairs as sampler  # here, so a broken sampling.py costs only Q1
+    return _train(dataset, config, module=sys.modules[__name__], sampler=sampler, progress=progress)
 
 
-# -- Q3.4 understanding: InfoNCE's per-(s, a) constant -------------------------------------------------------------
+# -- Q3.4 InfoNCE's per-(s, a) constant -------------------------------------------------------------------------------
 def infonce_offset(logits: np.ndarray, m: np.ndarray) -> np.ndarray:
     """The per-``(s, a)`` constant of a logit table that InfoNCE alone determines up to it.
 
@@ -171,3 +173,35 @@ def infonce_offset(logits: np.ndarray, m: np.ndarray) -> np.ndarray:
     # Guide: the constant is whatever makes the table a ratio again: which average of R, over which goals, must every
     #   (s, a) satisfy (notes 2.1)? Mind the overflow that large offsets cause.
     raise NotImplementedError("Q3 infonce_offset is not implemented yet: see the TODO above")
+
+
+# -- Q3.5 understanding: negatives from another distribution -------------------------------------------------------
+def infonce_log_ratio(logits: np.ndarray, m: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """``log R`` from the table of an InfoNCE critic whose negatives were drawn from ``q`` instead of the batch.
+
+    Some implementations do not use the other pairs' futures as a row's negatives (they are distributed as ``m``)
+    but draw the ``B - 1`` negatives of every row from a fixed distribution ``q`` over goals, e.g. states picked
+    uniformly from the replay buffer; the positive stays the row's own future. If ``logits`` ``(S, A, G)`` minimises
+    that InfoNCE loss (no penalty, any batch size ``B >= 2``), return ``log R = log(M / m)`` ``(S, A, G)``, computed
+    from the table, ``m`` ``(G,)`` and ``q`` ``(G,)`` only (no ``M``). ``q`` must be positive wherever ``m`` is:
+    a goal that is a future but never a negative has no finite minimiser.
+    """
+    logits = np.asarray(logits, dtype=np.float64)
+    m, q = np.asarray(m, dtype=np.float64), np.asarray(q, dtype=np.float64)
+    if logits.ndim != 3 or m.shape != (logits.shape[2],) or q.shape != m.shape:
+        raise ValueError(f"logits must be (S, A, G), m and q (G,), got {logits.shape}, {m.shape} and {q.shape}")
+    for name, p in (("m", m), ("q", q)):
+        if np.any(p < 0) or abs(p.sum() - 1.0) > 1e-8:
+            raise ValueError(f"{name} must be a distribution over the G goals, got sum {p.sum():.6g}")
+    if np.any((m > 0) & (q == 0)):
+        raise ValueError(f"q must be positive wherever m is; q = 0 < m at goals {np.flatnonzero((m > 0) & (q == 0))}")
+    if np.isnan(logits).any():
+        raise ValueError("logits contain NaN")
+    # TODO (Q3 infonce_log_ratio): write this block, then delete the raise below.
+    # Contract: float64 (S, A, G) equal to log(M / m) (to 1e-9) for every minimiser of that loss, wherever m > 0. -inf
+    #   where the logits are -inf (M = 0) and at the goals with m = 0 (the 0 / 0 rule of CONVENTIONS.md), whatever logit
+    #   such a goal carries; stable for tables shifted by constants as large as 1e3.
+    # Guide: redo the posterior argument of notes 2.5 with the negatives drawn from q: which table must the softmax of a
+    #   row match, and up to what? Then find the average that pins the free part down (the notes use one for q = m), and
+    #   turn what the loss identifies into the ratio to m.
+    raise NotImplementedError("Q3 infonce_log_ratio is not implemented yet: see the TODO above")

@@ -103,7 +103,7 @@ def ratio_step(P: np.ndarray, actions: np.ndarray, gamma: float) -> np.ndarray:
 
     ``pi_g`` is the deterministic policy ``actions[:, g]`` (it commands goal ``g``); ``M^{pi_g}`` is its occupancy
     (first action ``a``, then ``pi_g``) and ``m^{pi_g} = sum_{s, a} p_sa M^{pi_g}[s, a]`` with ``p_sa`` uniform. Only
-    the ``g``-th goal column of each goal's occupancy is needed, so do not build ``S`` full ``(S, A, S)`` occupancies.
+    the ``g``-th goal column of each goal's occupancy is needed: one goal-conditioned policy evaluation gives them all.
 
     Args:
         P: ``(S, A, S)``; actions: ``(S, G)`` int table; gamma: in ``[0, 1)``.
@@ -114,10 +114,10 @@ def ratio_step(P: np.ndarray, actions: np.ndarray, gamma: float) -> np.ndarray:
     (P, actions), gamma = check_action_table(P, actions), check_gamma(gamma)
     # TODO (Q4 ratio_step): write this block, then delete the raise below.
     # Contract: float64 (S, A, G) equal (to 1e-9) to M^{pi_g}[s, a, g] / m^{pi_g}[g] for every goal; its argmax over a
-    #   is that of M^{pi_g}; cost about one policy evaluation, not S occupancies.
-    # Guide: by Eq. 4, M^{pi_g}[s, a, g] is an action value of a goal-reaching reward. gridworlds.exact evaluates
-    #   goal-conditioned policies; what turns state values into action values, and what is the marginal of Eq. 7 under
-    #   uniform p_sa? The contract's cost rules out one occupancy per goal.
+    #   is that of M^{pi_g}. Of gridworlds.exact only goal_values may be called (the grader refuses others).
+    # Guide: by Eq. 4, M^{pi_g}[s, a, g] is an action value of a goal-reaching reward. gridworlds.exact.goal_values
+    #   evaluates goal-conditioned policies; what turns state values into action values, and what is the marginal of Eq.
+    #   7 under uniform p_sa? One occupancy per goal would cost S times more.
     raise NotImplementedError("Q4 ratio_step is not implemented yet: see the TODO above")
 
 
@@ -125,7 +125,7 @@ def exact_ratio_iteration(P: np.ndarray, gamma: float, **options: Any) -> tuple[
     """Policy iteration goal by goal with exact ratios (given: ``scaffolding.loops.exact_ratio_iteration`` with your
     ``ratio_step`` and ``greedy_policy``). Options: ``initial_actions``, ``max_iterations``, ``tie_tolerance``,
     ``greedy``, ``ratio``. Returns ``(actions (S, G), history)``."""
-    return loops.exact_ratio_iteration(P, gamma, policy_module=sys.modules[__name__], **options)
+    return loops.exact_ratio_iteration(P, gamma, module=sys.modules[__name__], **options)
 
 
 # -- Q4.3 the data-driven loop --------------------------------------------------------------------------------------
@@ -163,10 +163,10 @@ def contrastive_rl_loop(env: Any, *, train: Any = None, **options: Any) -> list[
     ``greedy``, ``train_kwargs``, ``horizon``. Returns one dict of metrics per iteration."""
     if train is None:
         from .critic import train_critic as train
-    return loops.contrastive_rl_loop(env, policy_module=sys.modules[__name__], train=train, **options)
+    return loops.contrastive_rl_loop(env, module=sys.modules[__name__], train=train, **options)
 
 
-# -- Q4.4 understanding: a closed form -----------------------------------------------------------------------------
+# -- Q4.4 a closed form ---------------------------------------------------------------------------------------------
 def deterministic_goal_values(distances: np.ndarray, gamma: float) -> np.ndarray:
     """The optimal goal values ``V*[s, g]`` of a *deterministic* gridworld (slip 0, a ``stay`` action) from its
     shortest-path distances ``distances[s, g]`` (number of moves, ``inf`` when ``g`` cannot be reached), ``(S, G)``.
@@ -182,3 +182,30 @@ def deterministic_goal_values(distances: np.ndarray, gamma: float) -> np.ndarray
     # Guide: walk a shortest path, then stay at the goal forever: add up the discounted visits of the goal that this
     #   gives, with the next-state convention (the start itself never counts). Mind the case s = g.
     raise NotImplementedError("Q4 deterministic_goal_values is not implemented yet: see the TODO above")
+
+
+# -- Q4.5 understanding: a construction ------------------------------------------------------------------------------
+def two_step_mdp() -> tuple[np.ndarray, float]:
+    """An MDP ``(P, gamma)`` on which goal-conditioned policy iteration from the uniform policy needs two steps.
+
+    The first improvement step is greedy, goal by goal, on the uniform policy's occupancy: ``pi_1[s, g] = argmax_a
+    M^u[s, a, g]`` with ``M^u`` the occupancy of the uniform policy over the ``A`` actions. The second is greedy on the
+    occupancy of each goal's own policy: ``pi_2[s, g] = argmax_a M^{pi_1,g}[s, a, g]`` (what ``ratio_step`` and
+    ``greedy_policy`` compute; the argmax of the ratio is that of the occupancy). Both break ties to the lowest action
+    among those within ``gridworlds.exact.TIE_TOLERANCE`` of the best. Return an MDP on which ``pi_1`` is *not*
+    optimal but ``pi_2`` is (values as ``gridworlds.exact.goal_values``, the optimum ``optimal_goal_values``).
+
+    Returns:
+        ``(P, gamma)``: ``P`` float ``(S, A, S)`` with ``2 <= S <= 10`` and ``A >= 2``, each ``P[s, a]`` a
+        distribution; ``gamma`` a float in ``(0, 1)``.
+    """
+    # TODO (Q4 two_step_mdp): write this block, then delete the raise below.
+    # Contract: P is float (S, A, S) with 2 <= S <= 10, A >= 2, every P[s, a] non-negative and summing to 1 (to 1e-9);
+    #   gamma is a float in (0, 1). pi_1 is not optimal: V^{pi_1}[s, g] < V*[s, g] - 1e-3 for at least one (s, g). pi_2
+    #   is optimal: V^{pi_2}[s, g] >= V*[s, g] - 1e-9 for every (s, g). Build it by hand (or find it offline): a graded
+    #   part may not call gridworlds.exact while it runs.
+    # Guide: the first step judges each action by what follows it under the uniform policy, not under good play. Build a
+    #   state where the best action leads somewhere the uniform policy handles badly (a state whose good action is rare
+    #   among its actions), while another action leads somewhere mediocre but forgiving. Which action does pi_1 pick
+    #   there, and which states does pi_1 already fix, so that pi_2 can see them?
+    raise NotImplementedError("Q4 two_step_mdp is not implemented yet: see the TODO above")

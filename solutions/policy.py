@@ -116,7 +116,7 @@ def ratio_step(P: np.ndarray, actions: np.ndarray, gamma: float) -> np.ndarray:
 
     ``pi_g`` is the deterministic policy ``actions[:, g]`` (it commands goal ``g``); ``M^{pi_g}`` is its occupancy
     (first action ``a``, then ``pi_g``) and ``m^{pi_g} = sum_{s, a} p_sa M^{pi_g}[s, a]`` with ``p_sa`` uniform. Only
-    the ``g``-th goal column of each goal's occupancy is needed, so do not build ``S`` full ``(S, A, S)`` occupancies.
+    the ``g``-th goal column of each goal's occupancy is needed: one goal-conditioned policy evaluation gives them all.
 
     Args:
         P: ``(S, A, S)``; actions: ``(S, G)`` int table; gamma: in ``[0, 1)``.
@@ -127,10 +127,10 @@ def ratio_step(P: np.ndarray, actions: np.ndarray, gamma: float) -> np.ndarray:
     (P, actions), gamma = check_action_table(P, actions), check_gamma(gamma)
     # BEGIN SOLUTION
     # contract: float64 (S, A, G) equal (to 1e-9) to M^{pi_g}[s, a, g] / m^{pi_g}[g] for every goal; its argmax over
-    # contract: a is that of M^{pi_g}; cost about one policy evaluation, not S occupancies.
-    # guided: by Eq. 4, M^{pi_g}[s, a, g] is an action value of a goal-reaching reward. gridworlds.exact evaluates
-    # guided: goal-conditioned policies; what turns state values into action values, and what is the marginal of
-    # guided: Eq. 7 under uniform p_sa? The contract's cost rules out one occupancy per goal.
+    # contract: a is that of M^{pi_g}. Of gridworlds.exact only goal_values may be called (the grader refuses others).
+    # guided: by Eq. 4, M^{pi_g}[s, a, g] is an action value of a goal-reaching reward. gridworlds.exact.goal_values
+    # guided: evaluates goal-conditioned policies; what turns state values into action values, and what is the
+    # guided: marginal of Eq. 7 under uniform p_sa? One occupancy per goal would cost S times more.
     # full: V = exact.goal_values(P, actions, gamma); Q = (1 - gamma) P + gamma einsum("sax,xg->sag", P, V);
     # full: m = Q.mean(axis=(0, 1)); R = Q / m[None, None, :].
     from gridworlds import exact
@@ -145,7 +145,7 @@ def exact_ratio_iteration(P: np.ndarray, gamma: float, **options: Any) -> tuple[
     """Policy iteration goal by goal with exact ratios (given: ``scaffolding.loops.exact_ratio_iteration`` with your
     ``ratio_step`` and ``greedy_policy``). Options: ``initial_actions``, ``max_iterations``, ``tie_tolerance``,
     ``greedy``, ``ratio``. Returns ``(actions (S, G), history)``."""
-    return loops.exact_ratio_iteration(P, gamma, policy_module=sys.modules[__name__], **options)
+    return loops.exact_ratio_iteration(P, gamma, module=sys.modules[__name__], **options)
 
 
 # -- Q4.3 the data-driven loop --------------------------------------------------------------------------------------
@@ -188,10 +188,10 @@ def contrastive_rl_loop(env: Any, *, train: Any = None, **options: Any) -> list[
     ``greedy``, ``train_kwargs``, ``horizon``. Returns one dict of metrics per iteration."""
     if train is None:
         from .critic import train_critic as train
-    return loops.contrastive_rl_loop(env, policy_module=sys.modules[__name__], train=train, **options)
+    return loops.contrastive_rl_loop(env, module=sys.modules[__name__], train=train, **options)
 
 
-# -- Q4.4 understanding: a closed form -----------------------------------------------------------------------------
+# -- Q4.4 a closed form ---------------------------------------------------------------------------------------------
 def deterministic_goal_values(distances: np.ndarray, gamma: float) -> np.ndarray:
     """The optimal goal values ``V*[s, g]`` of a *deterministic* gridworld (slip 0, a ``stay`` action) from its
     shortest-path distances ``distances[s, g]`` (number of moves, ``inf`` when ``g`` cannot be reached), ``(S, G)``.
@@ -209,4 +209,44 @@ def deterministic_goal_values(distances: np.ndarray, gamma: float) -> np.ndarray
     # full: V = gamma^(max(d - 1, 0)) (the geometric series of staying, times (1 - gamma), sums to 1); 0 where d = inf.
     with np.errstate(over="ignore"):
         return np.where(np.isfinite(distances), gamma ** np.maximum(distances - 1.0, 0.0), 0.0)
+    # END SOLUTION
+
+
+# -- Q4.5 understanding: a construction ------------------------------------------------------------------------------
+def two_step_mdp() -> tuple[np.ndarray, float]:
+    """An MDP ``(P, gamma)`` on which goal-conditioned policy iteration from the uniform policy needs two steps.
+
+    The first improvement step is greedy, goal by goal, on the uniform policy's occupancy: ``pi_1[s, g] = argmax_a
+    M^u[s, a, g]`` with ``M^u`` the occupancy of the uniform policy over the ``A`` actions. The second is greedy on the
+    occupancy of each goal's own policy: ``pi_2[s, g] = argmax_a M^{pi_1,g}[s, a, g]`` (what ``ratio_step`` and
+    ``greedy_policy`` compute; the argmax of the ratio is that of the occupancy). Both break ties to the lowest action
+    among those within ``gridworlds.exact.TIE_TOLERANCE`` of the best. Return an MDP on which ``pi_1`` is *not*
+    optimal but ``pi_2`` is (values as ``gridworlds.exact.goal_values``, the optimum ``optimal_goal_values``).
+
+    Returns:
+        ``(P, gamma)``: ``P`` float ``(S, A, S)`` with ``2 <= S <= 10`` and ``A >= 2``, each ``P[s, a]`` a
+        distribution; ``gamma`` a float in ``(0, 1)``.
+    """
+    # BEGIN SOLUTION
+    # contract: P is float (S, A, S) with 2 <= S <= 10, A >= 2, every P[s, a] non-negative and summing to 1 (to 1e-9);
+    # contract: gamma is a float in (0, 1).
+    # contract: pi_1 is not optimal: V^{pi_1}[s, g] < V*[s, g] - 1e-3 for at least one (s, g).
+    # contract: pi_2 is optimal: V^{pi_2}[s, g] >= V*[s, g] - 1e-9 for every (s, g).
+    # contract: Build it by hand (or find it offline): a graded part may not call gridworlds.exact while it runs.
+    # guided: the first step judges each action by what follows it under the uniform policy, not under good play.
+    # guided: Build a state where the best action leads somewhere the uniform policy handles badly (a state whose
+    # guided: good action is rare among its actions), while another action leads somewhere mediocre but forgiving.
+    # guided: Which action does pi_1 pick there, and which states does pi_1 already fix, so that pi_2 can see them?
+    # full: e.g. a start with two actions: one leads to a hub whose actions are "to the goal" and "to an absorbing
+    # full: trap", the other to a state that reaches the goal with some probability per step whatever it does. Pick
+    # full: that probability (and gamma) so the uniform policy prefers the second route but the best plan the first;
+    # full: then check both steps with gridworlds.exact offline, and return the arrays as constants.
+    S, A = 5, 2
+    P = np.zeros((S, A, S))
+    P[0, 0, 1] = P[0, 1, 3] = 1.0  # from the start: a route that needs a good next action, or a forgiving one
+    P[1, 0, 2] = P[1, 1, 4] = 1.0  # the hub: the goal, or a trap the uniform policy falls into half the time
+    P[2, :, 2] = 1.0  # the goal keeps the agent
+    P[3, :, 2] = P[3, :, 3] = 0.5  # the forgiving route: the goal with probability 1/2 per step, whatever the action
+    P[4, :, 4] = 1.0  # the trap
+    return P, 0.9
     # END SOLUTION
