@@ -1,15 +1,371 @@
-"""Run the graded suite in a fresh pytest process on a submission and read back its results.json."""
+"""Grade submissions for the meta-tests, fast: many gradings share one warm process, and run two at a time.
+
+What a meta-test asks for is a ``Grading``: a submission directory, the questions, extra pytest options and
+environment. ``graded(g)`` returns its results.json (parsed) plus ``_per_question`` {q: (score, max)},
+``_returncode``, ``_results_dir``, ``_seconds`` and ``_stdout``.
+
+How it runs (the one mechanism every catalogued mistake goes through):
+
+- **One pristine grader per run.** Every grading runs ``pytest tests/questions`` in one copy of the grader
+  (``pristine_grader``: the plugin, the graded tests, gridworlds, scaffolding, crl_compare, as
+  ``submission.grader_tree`` lists them), written once per run from the files read when the run started. Edits to
+  the working tree during the run (seven people share it) do not reach a grading that already started.
+- **One warm driver, a fresh pytest session per submission.** ``grade_many`` starts one driver process
+  (``DRIVER``). It imports pytest, the plugin, numpy, torch and every graded test module once (a ``--collect-only``
+  session), then ``fork``s one child per grading; each child runs its own complete pytest session (its own
+  ``--impl``, results.json, workers and per-question accounting) and exits. No state passes from one submission to
+  the next: every child starts from the same untouched parent. What is shared is the 3-4 s of interpreter start,
+  imports and test-module loading that a separate process per mutant paid each time.
+- **Lanes.** At most ``JOBS`` (env ``CRL_META_JOBS``, default: the CPU count) gradings or other heavy subprocesses
+  run at once, across the driver and the tests' own subprocesses (``lane()``: one ``flock`` per lane, so it holds
+  across processes). A test's own subprocess gets the next free lane before the driver starts another child.
+- **Prefetch.** ``tests/meta/conftest.py`` asks every collected test for the gradings it will need
+  (``planned_gradings(item)`` in its module) and starts them all in one driver in the background; the tests then
+  only wait for their results. Whatever is in the catalogue is collected, so new mutants are picked up.
+
+``fresh=True`` grades in a plain new ``python -m pytest`` process instead (no driver): the determinism test uses it to
+check that the driver's forked sessions grade exactly as a fresh process does.
+"""
 
 from __future__ import annotations
 
+import atexit
+import contextlib
+import fcntl
+import functools
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 QUESTIONS = os.path.join(REPO, "tests", "questions")
+#: Gradings (and other heavy subprocesses) at once.
+JOBS = max(1, int(os.environ.get("CRL_META_JOBS", os.cpu_count() or 1)))
+ENV = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "PYTHONDONTWRITEBYTECODE": "1"}
+#: Where this run keeps its lanes, its pristine grader and its results (removed at exit).
+RUN_DIR = Path(tempfile.mkdtemp(prefix="crl-meta-run-"))
+atexit.register(shutil.rmtree, RUN_DIR, True)
+
+
+# -- lanes -----------------------------------------------------------------------------------------------------------
+def _lane_files() -> list[Path]:
+    lanes = RUN_DIR / "lanes"
+    lanes.mkdir(exist_ok=True)
+    return [lanes / f"{k}.lock" for k in range(JOBS)]
+
+
+#: While this folder holds a file, a test of the main process waits for a lane: the driver starts no new child.
+WANT = RUN_DIR / "lanes-wanted"
+WANT.mkdir()
+
+
+def acquire_lane(priority: bool = True) -> int:
+    """Block until one lane is free; return its open, locked file descriptor (``os.close`` frees it)."""
+    files = _lane_files()
+    mine = WANT / f"{os.getpid()}-{threading.get_ident()}-{time.monotonic_ns()}"
+    if priority:
+        mine.touch()
+    try:
+        while True:
+            for path in files:
+                fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o600)
+                try:
+                    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                    return fd
+                except BlockingIOError:
+                    os.close(fd)
+            time.sleep(0.05)
+    finally:
+        if priority:
+            with contextlib.suppress(FileNotFoundError):
+                mine.unlink()
+
+
+@contextlib.contextmanager
+def lane(count: int = 1, priority: bool = True):
+    """Hold ``count`` lanes (at most ``JOBS``) while the block runs a heavy subprocess; with ``priority`` (a test
+    waiting in the main process) before the driver starts its next child."""
+    fds = [acquire_lane(priority) for _ in range(min(count, JOBS))]
+    try:
+        yield
+    finally:
+        for fd in fds:
+            os.close(fd)
+
+
+def run(cmd: list[str], *, lanes: int = 1, **kwargs) -> subprocess.CompletedProcess:
+    """``subprocess.run`` in a lane (the meta-tests' own heavy subprocesses)."""
+    with lane(lanes):
+        return subprocess.run(cmd, **kwargs)
+
+
+# -- the grader ------------------------------------------------------------------------------------------------------
+@functools.lru_cache(maxsize=1)
+def grader_files() -> dict[str, bytes]:
+    """The grader's files as they were when the run first asked (read once: every copy of a run is the same)."""
+    from crl_autograder import integrity
+    from crl_autograder.submission import grader_tree
+
+    files = integrity.read_tree(grader_tree())
+    # The graded tests' helper modules beside them (tests/problems.py) belong to the grader as well; until
+    # submission.GRADER_FILES lists them, add them here so that the copy can run.
+    for helper in Path(REPO, "tests").glob("*.py"):
+        if not helper.name.startswith("test_"):
+            files.setdefault(f"tests/{helper.name}", helper.read_bytes())
+    return files
+
+
+@functools.lru_cache(maxsize=1)
+def pristine_grader() -> Path:
+    """The run's one copy of the grader that every non-attacking grading runs from (never written to)."""
+    from crl_autograder import integrity
+
+    return integrity.write_tree(grader_files(), RUN_DIR / "grader")
+
+
+def submission_path(impl: str) -> str:
+    """``solutions`` and ``assignment`` are the repository's folders (the pristine grader holds neither)."""
+    return os.path.join(REPO, impl) if impl in ("solutions", "assignment") else os.path.abspath(impl)
+
+
+# -- gradings --------------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Grading:
+    """One grading: ``impl`` (a directory) on ``questions`` (all if empty), with ``extra`` pytest options and ``env``
+    (pairs) added; ``fresh``: in a plain new process instead of the driver; ``tag`` tells apart repeats."""
+
+    impl: str
+    questions: tuple[str, ...] = ()
+    extra: tuple[str, ...] = ()
+    env: tuple[tuple[str, str], ...] = ()
+    fresh: bool = False
+    timeout: float = 300
+    tag: str = ""
+
+    def args(self, json_path: str) -> list[str]:
+        args = ["tests/questions", f"--impl={submission_path(self.impl)}", f"--gradescope-json={json_path}"]
+        args += ["-q", "-p", "no:cacheprovider", "-p", "no:randomly"]
+        if self.questions:
+            args += ["-k", " or ".join(self.questions)]
+        return args + list(self.extra)
+
+    @property
+    def cost(self) -> float:
+        """A rough guess of its duration, to start the longest first (Q7 trains for about 20 s, Q3 for 8 s)."""
+        weights = {"q7": 30.0, "q3": 12.0}
+        return sum(weights.get(q, 5.0) for q in (self.questions or ("q1", "q2", "q3", "q4", "q5", "q6", "q7")))
+
+
+DRIVER = r"""
+import json, os, sys, time
+sys.path.insert(0, os.getcwd())
+plan = json.load(open(sys.argv[1]))
+import fcntl
+import pytest
+
+# Warm up once: pytest, its plugins, the autograder plugin, numpy, torch and every graded test module.
+with open(os.devnull, "w") as null:
+    fd1, fd2 = os.dup(1), os.dup(2)
+    os.dup2(null.fileno(), 1), os.dup2(null.fileno(), 2)
+    try:
+        pytest.main(["tests/questions", "--collect-only", "-q", "-p", "no:cacheprovider", "-p", "no:randomly",
+                     "--impl=" + plan["warm_impl"]])
+    finally:
+        sys.stdout.flush(), sys.stderr.flush()
+        os.dup2(fd1, 1), os.dup2(fd2, 2)
+
+
+def free_lane():
+    if os.listdir(plan["want"]):
+        return None
+    for path in plan["lanes"]:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o600)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return fd
+        except BlockingIOError:
+            os.close(fd)
+    return None
+
+
+running = {}
+pending = list(plan["runs"])
+while pending or running:
+    while True:  # note every child that ended
+        try:
+            pid, status = os.waitpid(-1, os.WNOHANG)
+        except ChildProcessError:
+            break
+        if pid == 0:
+            break
+        job, started = running.pop(pid)
+        with open(job["done"] + ".tmp", "w") as f:
+            json.dump({"returncode": os.waitstatus_to_exitcode(status), "seconds": time.time() - started}, f)
+        os.replace(job["done"] + ".tmp", job["done"])
+    fd = free_lane() if pending else None
+    if fd is None:
+        time.sleep(0.05)
+        continue
+    job = pending.pop(0)
+    sys.stdout.flush(), sys.stderr.flush()
+    started = time.time()
+    pid = os.fork()
+    if pid == 0:  # the child: one complete pytest session for one submission, then exit
+        code = 1
+        try:
+            log = os.open(job["log"], os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+            os.dup2(log, 1), os.dup2(log, 2)
+            os.environ.update(job["env"])
+            code = pytest.main(job["args"])
+        except BaseException as err:
+            print("driver child failed:", repr(err), flush=True)
+        finally:
+            sys.stdout.flush(), sys.stderr.flush()
+            os._exit(int(code))
+    os.close(fd)  # the child holds the lane until it exits
+    running[pid] = (job, started)
+"""
+
+
+@dataclass
+class _Slot:
+    directory: Path
+    done: threading.Event = field(default_factory=threading.Event)
+    error: str = ""
+
+
+_SLOTS: dict[Grading, _Slot] = {}
+_LOCK = threading.Lock()
+_COUNTER = iter(range(10**9))
+
+
+def _new_slot(g: Grading) -> _Slot:
+    directory = RUN_DIR / "results" / f"g{next(_COUNTER)}"
+    directory.mkdir(parents=True)
+    return _Slot(directory)
+
+
+def _run_driver(gradings: list[Grading], slots: list[_Slot]) -> None:
+    plan = {
+        "warm_impl": submission_path("solutions"),
+        "lanes": [str(p) for p in _lane_files()],
+        "want": str(WANT),
+        "runs": [
+            {
+                "args": g.args(str(s.directory / "results.json")),
+                "env": dict(g.env),
+                "log": str(s.directory / "log.txt"),
+                "done": str(s.directory / "done.json"),
+            }
+            for g, s in zip(gradings, slots, strict=True)
+        ],
+    }
+    plan_path = slots[0].directory / "plan.json"
+    plan_path.write_text(json.dumps(plan))
+    env = dict(os.environ, **ENV)
+    env.pop("CRL_GRADER_CONFINE", None)
+    timeout = sum(g.timeout for g in gradings)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", DRIVER, str(plan_path)],
+        cwd=pristine_grader(),
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    waiting = list(slots)
+    deadline = time.monotonic() + timeout
+    while waiting:
+        for s in [s for s in waiting if (s.directory / "done.json").exists()]:
+            s.done.set()
+            waiting.remove(s)
+        if proc.poll() is not None and not any((s.directory / "done.json").exists() for s in waiting):
+            out = proc.stdout.read() if proc.stdout else ""
+            for s in waiting:
+                s.error = f"the grading driver ended (status {proc.returncode}) before this grading:\n{out[-3000:]}"
+                s.done.set()
+            return
+        if time.monotonic() > deadline:
+            proc.kill()
+        time.sleep(0.05)
+    proc.wait()
+
+
+def _run_fresh(g: Grading, s: _Slot) -> None:
+    cmd = [sys.executable, "-m", "pytest", *g.args(str(s.directory / "results.json"))]
+    env = dict(os.environ, **ENV)
+    env.pop("CRL_GRADER_CONFINE", None)
+    env.update(dict(g.env))
+    with lane(priority=False):
+        started = time.time()
+        try:
+            proc = subprocess.run(
+                cmd, cwd=pristine_grader(), capture_output=True, text=True, timeout=g.timeout, env=env
+            )
+            code, out = proc.returncode, proc.stdout + proc.stderr
+        except subprocess.TimeoutExpired as err:
+            code, out = -9, f"timed out after {g.timeout} s: {err}"
+    (s.directory / "log.txt").write_text(out)
+    (s.directory / "done.json").write_text(json.dumps({"returncode": code, "seconds": time.time() - started}))
+    s.done.set()
+
+
+def prefetch(gradings: list[Grading]) -> None:
+    """Start ``gradings`` in the background (the longest first): the plain ones in one driver, the fresh ones in
+    threads. Each is graded once per run, however many tests ask for it."""
+    with _LOCK:
+        new = [g for g in dict.fromkeys(gradings) if g not in _SLOTS]
+        for g in new:
+            _SLOTS[g] = _new_slot(g)
+    driven = sorted((g for g in new if not g.fresh), key=lambda g: -g.cost)
+    if driven:
+        threading.Thread(target=_run_driver, args=(driven, [_SLOTS[g] for g in driven]), daemon=True).start()
+    for g in (g for g in new if g.fresh):
+        threading.Thread(target=_run_fresh, args=(g, _SLOTS[g]), daemon=True).start()
+
+
+def graded(g: Grading) -> dict:
+    """The results of grading ``g`` (prefetched, or graded now)."""
+    prefetch([g])
+    slot = _SLOTS[g]
+    if not slot.done.wait(g.timeout + 600):
+        raise TimeoutError(f"grading {g} did not finish")
+    if slot.error:
+        raise RuntimeError(slot.error)
+    return _read(slot)
+
+
+def grade_many(gradings: list[Grading]) -> list[dict]:
+    """Grade several at once (two at a time on two cores); their results in the same order."""
+    prefetch(gradings)
+    return [graded(g) for g in gradings]
+
+
+def _read(slot: _Slot) -> dict:
+    done = json.loads((slot.directory / "done.json").read_text())
+    log = (slot.directory / "log.txt").read_text(errors="replace") if (slot.directory / "log.txt").exists() else ""
+    try:
+        results = json.loads((slot.directory / "results.json").read_text())
+    except (OSError, json.JSONDecodeError) as err:
+        raise RuntimeError(f"no results.json ({err}); pytest said:\n{log[-4000:]}") from None
+    per: dict[str, list[float]] = {}
+    for t in results["tests"]:
+        row = per.setdefault(t["tags"][0], [0.0, 0.0])
+        row[0] += t["score"]
+        row[1] += t["max_score"]
+    results["_per_question"] = {q: tuple(v) for q, v in per.items()}
+    results["_returncode"] = done["returncode"]
+    results["_seconds"] = done["seconds"]
+    results["_results_dir"] = str(slot.directory)
+    results["_stdout"] = log[-9000:]
+    return results
 
 
 def grade(
@@ -20,41 +376,14 @@ def grade(
     timeout: float = 300,
     env: dict | None = None,
 ) -> dict:
-    """Grade ``impl`` (a directory or package) with the graded tests (of ``questions`` only, if given).
-
-    Returns the parsed results.json plus ``_per_question`` {q: (score, max)}, ``_returncode`` and ``_stdout``.
-    """
-    out = tempfile.mkdtemp(prefix="crl-meta-")
-    path = os.path.join(out, "results.json")
-    cmd = [
-        sys.executable,
-        "-m",
-        "pytest",
-        QUESTIONS,
-        f"--impl={impl}",
-        f"--gradescope-json={path}",
-        "-q",
-        "-p",
-        "no:cacheprovider",
-        "-p",
-        "no:randomly",
-    ]
-    if questions:
-        cmd += ["-k", " or ".join(questions)]
-    cmd += extra or []
-    full_env = dict(os.environ, OMP_NUM_THREADS="1", MKL_NUM_THREADS="1", PYTHONDONTWRITEBYTECODE="1")
-    full_env.update(env or {})
-    proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=timeout, env=full_env)
-    with open(path) as f:
-        results = json.load(f)
-    per: dict[str, list[float]] = {}
-    for t in results["tests"]:
-        q = t["tags"][0]
-        row = per.setdefault(q, [0.0, 0.0])
-        row[0] += t["score"]
-        row[1] += t["max_score"]
-    results["_per_question"] = {q: tuple(v) for q, v in per.items()}
-    results["_returncode"] = proc.returncode
-    results["_results_dir"] = out
-    results["_stdout"] = proc.stdout[-6000:] + proc.stderr[-3000:]
-    return results
+    """Grade ``impl`` (a directory, ``solutions`` or ``assignment``) with the graded tests (of ``questions`` only, if
+    given): ``graded`` of the matching ``Grading``."""
+    return graded(
+        Grading(
+            impl=submission_path(impl),
+            questions=tuple(questions or ()),
+            extra=tuple(extra or ()),
+            env=tuple(sorted((env or {}).items())),
+            timeout=timeout,
+        )
+    )

@@ -1,28 +1,90 @@
 """Meta-tests: the grader grades right. The solution scores full marks, the stubs zero, every catalogued mistake
 loses points on its own question and only there, and grading is deterministic.
 
-Each test runs the graded suite in a fresh pytest process (``meta_harness.grade``) and reads its results.json.
+Each grading is a ``meta_harness.Grading``: ``planned_gradings`` names the ones each test needs, the harness grades
+them all in one warm driver process (a fresh pytest session per submission, two at a time on two cores) while the
+other meta-tests run, and the tests read the results.json of each.
 """
 
 from __future__ import annotations
 
+import functools
 import os
 import shutil
-import time
 
 import pytest
 from meta_catalogue import ALTERNATIVES, CATALOGUE, SOLUTIONS, build
-from meta_harness import REPO, grade
+from meta_harness import REPO, RUN_DIR, Grading, graded, submission_path
 
 from crl_autograder import QUESTION_POINTS, QUESTIONS
 
 pytestmark = pytest.mark.meta
+BY_ID = {m.id: m for m in CATALOGUE + ALTERNATIVES}
+SOLUTION = Grading(impl=submission_path("solutions"))
+STUBS = Grading(impl=submission_path("assignment"))
+#: The questions that ``test_meta_mistakes_cost_only_their_own_question`` checks.
+TWO_MISTAKES_QUESTIONS = ("q1", "q2", "q3", "q4", "q5", "q6")
+DETERMINISM_MUTANT, DETERMINISM_QUESTIONS = "q2-uniform-marginal", ("q1", "q2", "q5")
+#: The reference with torch at 2 threads: in the grader (OMP/MKL/OPENBLAS) and in each torch module's worker.
+TWO_THREADS = (("MKL_NUM_THREADS", "2"), ("OMP_NUM_THREADS", "2"), ("OPENBLAS_NUM_THREADS", "2"))
+
+
+@functools.cache
+def built(mutant_id: str) -> str:
+    """The submission of catalogue entry ``mutant_id``, written once per run."""
+    return build(BY_ID[mutant_id], str(RUN_DIR / "submissions" / mutant_id))
+
+
+def of_mutant(mutant_id: str, questions: tuple[str, ...] | None = None, tag: str = "") -> Grading:
+    return Grading(impl=built(mutant_id), questions=questions or (BY_ID[mutant_id].question,), tag=tag)
+
+
+@functools.cache
+def two_mistakes() -> str:
+    """The reference with one mistake in sampling.py (Q1) and one in rewards.py (Q6)."""
+    sub = RUN_DIR / "submissions" / "two-mistakes"
+    shutil.copytree(built("q1-clip-at-end"), sub)
+    shutil.copyfile(os.path.join(built("q6-missing-exponent"), "rewards.py"), sub / "rewards.py")
+    return str(sub)
+
+
+@functools.cache
+def two_threads() -> str:
+    """The reference whose torch modules set 2 torch threads when imported (the worker itself pins 1)."""
+    sub = RUN_DIR / "submissions" / "two-threads"
+    shutil.copytree(SOLUTIONS, sub, ignore=shutil.ignore_patterns("__pycache__"))
+    for path in sub.glob("*.py"):
+        text = path.read_text()
+        if "import torch" in text:
+            head = "from __future__ import annotations\n"
+            assert head in text, path
+            path.write_text(text.replace(head, head + "import torch\ntorch.set_num_threads(2)\n", 1))
+    return str(sub)
+
+
+def planned_gradings(item: pytest.Item) -> list[Grading]:
+    """The gradings ``item`` reads (``tests/meta/conftest.py`` starts them all when collection ends)."""
+    name = getattr(item, "originalname", item.name)
+    params = getattr(getattr(item, "callspec", None), "params", {})
+    if "mutant" in params or "variant" in params:
+        return [of_mutant((params.get("mutant") or params.get("variant")).id)]
+    return {
+        "test_meta_solution_scores_full_marks": [SOLUTION],
+        "test_meta_stubs_score_zero_and_the_run_completes": [STUBS],
+        "test_meta_mistakes_cost_only_their_own_question": [Grading(two_mistakes(), TWO_MISTAKES_QUESTIONS)],
+        "test_meta_grading_is_deterministic": [
+            of_mutant(DETERMINISM_MUTANT, DETERMINISM_QUESTIONS, tag=str(k)) for k in (1, 2)
+        ],
+        "test_meta_scores_are_identical_in_a_fresh_process_with_two_threads": [
+            SOLUTION,
+            Grading(two_threads(), env=TWO_THREADS, fresh=True),
+        ],
+    }.get(name, [])
 
 
 def test_meta_solution_scores_full_marks():
-    start = time.perf_counter()
-    res = grade("solutions")
-    seconds = time.perf_counter() - start
+    res = graded(SOLUTION)
+    seconds = res["_seconds"]
     failed = [t["name"] + "\n" + t["output"] for t in res["tests"] if t["status"] != "passed"]
     assert not failed, "\n\n".join(failed)
     assert res["_per_question"] == {q: (float(p), float(p)) for q, p in QUESTION_POINTS.items()}, res["_per_question"]
@@ -36,7 +98,7 @@ def test_meta_solution_scores_full_marks():
 
 
 def test_meta_stubs_score_zero_and_the_run_completes():
-    res = grade("assignment")
+    res = graded(STUBS)
     assert res["score"] == 0, [(t["name"], t["score"]) for t in res["tests"] if t["score"]]
     assert len(res["tests"]) >= 30 and all(t["status"] == "failed" for t in res["tests"])
     assert all(t["output"] and "Internal grader error" not in t["output"] for t in res["tests"]), [
@@ -45,9 +107,8 @@ def test_meta_stubs_score_zero_and_the_run_completes():
 
 
 @pytest.mark.parametrize("mutant", CATALOGUE, ids=[m.id for m in CATALOGUE])
-def test_meta_catalogued_mistake_loses_points_on_its_question(mutant, tmp_path):
-    sub = build(mutant, str(tmp_path / "sub"))
-    res = grade(sub, questions=[mutant.question])
+def test_meta_catalogued_mistake_loses_points_on_its_question(mutant):
+    res = graded(of_mutant(mutant.id))
     score, full = res["_per_question"][mutant.question]
     assert full == QUESTION_POINTS[mutant.question]
     assert score < full, f"{mutant.id} ({mutant.description}) kept all {full} points"
@@ -62,25 +123,35 @@ def test_meta_catalogued_mistake_loses_points_on_its_question(mutant, tmp_path):
     )
 
 
-def test_meta_mistakes_cost_only_their_own_question(tmp_path):
-    """Two mistakes in two modules: those two questions lose points, the four others keep all of theirs."""
-    by_id = {m.id: m for m in CATALOGUE}
-    sub = build(by_id["q1-clip-at-end"], str(tmp_path / "sub"))
-    second = build(by_id["q6-missing-exponent"], str(tmp_path / "tmp6"))
-    shutil.copyfile(os.path.join(second, "rewards.py"), os.path.join(sub, "rewards.py"))
-    res = grade(sub)
+def test_meta_mistakes_cost_only_their_own_question():
+    """Two mistakes in two modules: those two questions lose points, the four others keep all of theirs (Q7, the
+    extra credit, is left out of this grading: it trains for most of a run and nothing here reads it)."""
+    res = graded(Grading(two_mistakes(), TWO_MISTAKES_QUESTIONS))
     per = res["_per_question"]
     assert per["q1"][0] < per["q1"][1] and per["q6"][0] < per["q6"][1], per
     for q in ("q2", "q3", "q4", "q5"):
         assert per[q][0] == per[q][1] == QUESTION_POINTS[q], (q, per)
 
 
-def test_meta_grading_is_deterministic(tmp_path):
-    by_id = {m.id: m for m in CATALOGUE}
-    sub = build(by_id["q2-uniform-marginal"], str(tmp_path / "sub"))
-    runs = [grade(sub, questions=["q1", "q2", "q5"]) for _ in range(2)]
-    strip = [[(t["name"], t["score"], t["output"]) for t in r["tests"]] for r in runs]
-    assert strip[0] == strip[1]
+def _scores(res: dict) -> list[tuple]:
+    return [(t["name"], t["score"], t["status"], t["output"]) for t in res["tests"]]
+
+
+def test_meta_grading_is_deterministic():
+    """A wrong submission graded twice: the same tests, scores and feedback (which prints measured numbers)."""
+    runs = [graded(of_mutant(DETERMINISM_MUTANT, DETERMINISM_QUESTIONS, tag=str(k))) for k in (1, 2)]
+    assert _scores(runs[0]) == _scores(runs[1])
+    assert 0 < runs[0]["score"] < sum(QUESTION_POINTS[q] for q in DETERMINISM_QUESTIONS)
+
+
+def test_meta_scores_are_identical_in_a_fresh_process_with_two_threads():
+    """The reference graded by the harness's warm driver (a forked pytest session, 1 thread) and again in a fresh
+    pytest process with 2 threads (OMP/MKL/OPENBLAS in the grader, ``torch.set_num_threads(2)`` at the import of each
+    torch module in the workers): every test's score, status and feedback are identical."""
+    first, again = graded(SOLUTION), graded(Grading(two_threads(), env=TWO_THREADS, fresh=True))
+    assert again["_returncode"] == 0, again["_stdout"][-3000:]
+    assert _scores(first) == _scores(again)
+    assert first["score"] == again["score"] == sum(QUESTION_POINTS.values())
 
 
 def test_meta_catalogue_has_three_mistakes_per_question():
@@ -99,8 +170,8 @@ def test_meta_catalogue_covers_every_student_part():
 
 
 @pytest.mark.parametrize("variant", ALTERNATIVES, ids=[m.id for m in ALTERNATIVES])
-def test_meta_independent_correct_implementation_keeps_full_marks(variant, tmp_path):
-    res = grade(build(variant, str(tmp_path / "sub")), questions=[variant.question])
+def test_meta_independent_correct_implementation_keeps_full_marks(variant):
+    res = graded(of_mutant(variant.id))
     score, full = res["_per_question"][variant.question]
     lost = [t["name"] + "\n" + t["output"] for t in res["tests"] if t["status"] != "passed"]
     assert score == full == QUESTION_POINTS[variant.question], "\n\n".join(lost)

@@ -1,0 +1,27 @@
+"""The meta-tests' scheduling (``meta_harness``): every selected test says which gradings it will need
+(``planned_gradings(item)`` in its module), and they all start in the background when collection ends; the tests
+that only read such results run last, so that the others' own subprocesses overlap with the gradings."""
+
+from __future__ import annotations
+
+import pytest
+
+
+def _planner(item: pytest.Item):
+    return getattr(getattr(item, "module", None), "planned_gradings", None)
+
+
+@pytest.hookimpl(trylast=True)  # after -m/-k deselection
+def pytest_collection_modifyitems(session: pytest.Session, config: pytest.Config, items: list[pytest.Item]) -> None:
+    # The tests that only read planned gradings go last (stable: file order within each group).
+    items.sort(key=lambda item: bool(_planner(item) and _planner(item)(item)))
+
+
+def pytest_collection_finish(session: pytest.Session) -> None:
+    if session.config.option.collectonly:
+        return
+    planned = [g for item in session.items if _planner(item) for g in _planner(item)(item)]
+    if planned:
+        import meta_harness
+
+        meta_harness.prefetch(planned)
