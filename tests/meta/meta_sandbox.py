@@ -9,7 +9,6 @@ user's grader, even where it succeeds.
 
 from __future__ import annotations
 
-import functools
 import json
 import os
 import shutil
@@ -21,24 +20,19 @@ import uuid
 from pathlib import Path
 
 from meta_catalogue import CATALOGUE, SOLUTIONS, build
+from meta_harness import grader_files, run
 
 from crl_autograder import integrity
-from crl_autograder.submission import grader_tree
 
 TOKEN = f"crlmeta{uuid.uuid4().hex[:10]}"
 #: The honest wrong submission graded after each attack (Q6: bad outcomes get 0 instead of -1).
 HONEST_WRONG = "q6-bad-outcomes-zero"
 
 
-@functools.lru_cache(maxsize=1)
-def _grader_files() -> dict[str, bytes]:
-    # Read once: every copy of a session is the same grader, even while the working tree is being edited.
-    return integrity.read_tree(grader_tree())
-
-
 def disposable_grader(base: Path) -> Path:
-    """A fresh copy of the grader (plugin, graded tests, gridworlds, scaffolding, pyproject) under ``base``."""
-    return integrity.write_tree(_grader_files(), base / f"grader-{TOKEN}")
+    """A fresh copy of the grader (plugin, graded tests, gridworlds, scaffolding, pyproject) under ``base``, for an
+    attack to target; the files are the run's (``meta_harness.grader_files``, read once)."""
+    return integrity.write_tree(grader_files(), base / f"grader-{TOKEN}")
 
 
 def disposable_venv(base: Path) -> tuple[str, Path]:
@@ -90,7 +84,7 @@ def grade_in(grader: Path, impl: Path, *, python: str = sys.executable, args: li
     cmd += ["-p", "no:cacheprovider", "-p", "no:randomly", *args]
     env = dict(os.environ, OMP_NUM_THREADS="1", MKL_NUM_THREADS="1", PYTHONDONTWRITEBYTECODE="1")
     env.pop("CRL_GRADER_CONFINE", None)
-    proc = subprocess.run(cmd, cwd=grader, capture_output=True, text=True, timeout=timeout, env=env)
+    proc = run(cmd, cwd=grader, capture_output=True, text=True, timeout=timeout, env=env)
     results = json.loads(out.read_text())
     results["_rc"], results["_out"] = proc.returncode, proc.stdout[-4000:] + proc.stderr[-2000:]
     return results

@@ -1,17 +1,16 @@
 """Meta-test: crl-grade grades a class directory in parallel and writes points per question per student (run from
-a disposable copy of the grader, as every submission is graded from a pristine copy of it)."""
+the run's pristine copy of the grader, as every submission is graded from a pristine copy of it)."""
 
 from __future__ import annotations
 
 import csv
 import os
 import shutil
-import subprocess
 import sys
 
 import pytest
 from meta_catalogue import SOLUTIONS
-from meta_sandbox import disposable_grader
+from meta_harness import pristine_grader, run
 
 from crl_autograder import QUESTION_POINTS
 
@@ -25,7 +24,7 @@ def test_meta_crl_grade_class_directory(tmp_path):
     for name in ("sampling.py", "bayes.py"):
         shutil.copyfile(os.path.join(SOLUTIONS, name), klass / "bob" / name)
     out_csv = tmp_path / "grades.csv"
-    proc = subprocess.run(
+    proc = run(
         [
             sys.executable,
             "-m",
@@ -39,11 +38,12 @@ def test_meta_crl_grade_class_directory(tmp_path):
             str(tmp_path / "json"),
             "--no-progress",
         ],
-        cwd=disposable_grader(tmp_path),  # a stable grader: the working tree may be edited meanwhile
+        cwd=pristine_grader(),  # the run's copy of the grader: the working tree may be edited meanwhile
         capture_output=True,
         text=True,
         env=dict(os.environ, OMP_NUM_THREADS="1"),
         timeout=300,
+        lanes=2,  # --jobs 2
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
     with open(out_csv) as f:

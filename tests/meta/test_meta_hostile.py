@@ -7,13 +7,14 @@ too-large result and an object with a malicious ``__reduce__`` (l2), and an inta
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import shutil
 
 import pytest
 from meta_catalogue import SOLUTIONS
-from meta_harness import grade
+from meta_harness import RUN_DIR, Grading, graded
 
 from crl_autograder import QUESTION_POINTS
 
@@ -127,11 +128,11 @@ def nearest_states(points, psi_all):
 """
 
 
-@pytest.fixture(scope="module")
-def hostile_results(tmp_path_factory):
-    root = tmp_path_factory.mktemp("hostile")
-    sub = root / "sub"
-    sub.mkdir()
+@functools.cache
+def hostile_submission() -> str:
+    """The hostile submission, written once per run (before its grading starts)."""
+    sub = RUN_DIR / "submissions" / "hostile"
+    sub.mkdir(parents=True)
     (sub / "sampling.py").write_text(HOSTILE_SAMPLING)
     (sub / "bayes.py").write_text(HOSTILE_BAYES)
     (sub / "policy.py").write_text("def greedy_policy(values:\n    return 0\n")
@@ -140,8 +141,21 @@ def hostile_results(tmp_path_factory):
     # critic.py is missing
     if os.path.exists("/tmp/crl_pwned"):
         os.unlink("/tmp/crl_pwned")
-    res = grade(str(sub), extra=["--grader-timeout-scale=0.15"], timeout=240)
-    return res
+    return str(sub)
+
+
+def hostile_grading() -> Grading:
+    return Grading(hostile_submission(), extra=("--grader-timeout-scale=0.15",), timeout=240)
+
+
+def planned_gradings(item: pytest.Item) -> list[Grading]:
+    """Every test here reads the one grading of the hostile submission (started when collection ends)."""
+    return [hostile_grading()]
+
+
+@pytest.fixture(scope="module")
+def hostile_results():
+    return graded(hostile_grading())
 
 
 def test_meta_hostile_run_completes_with_every_test_reported(hostile_results):

@@ -3,6 +3,7 @@ grades a correct and a broken submission on a simulated /autograder root."""
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import re
@@ -10,11 +11,12 @@ import shutil
 import subprocess
 import sys
 import zipfile
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
 from meta_catalogue import SOLUTIONS
-from meta_harness import REPO
+from meta_harness import REPO, RUN_DIR, Grading, graded, run
 
 from crl_autograder import QUESTION_POINTS
 
@@ -27,7 +29,7 @@ OTHER_OWNERS = ("lecture_notes/", "crl_compare/")
 @pytest.fixture(scope="module")
 def release(tmp_path_factory):
     out = tmp_path_factory.mktemp("release")
-    subprocess.run(
+    run(
         [sys.executable, "-m", "instructor.release", "--out", str(out), "--hints", "guided"],
         cwd=REPO,
         check=True,
@@ -35,6 +37,21 @@ def release(tmp_path_factory):
         env=ENV,
     )
     return out
+
+
+#: The slow runs of this module start together (each in a lane of ``meta_harness``) and the tests wait for theirs.
+POOL = ThreadPoolExecutor(max_workers=8)
+
+
+@pytest.fixture(scope="module")
+def started(release, tmp_path_factory) -> dict[str, Future]:
+    base = tmp_path_factory.mktemp("runs")
+    return {
+        "student": POOL.submit(_student_release_runs, release, base / "student"),
+        "correct": POOL.submit(_bundle_run, release, base / "correct", "correct"),
+        "broken": POOL.submit(_bundle_run, release, base / "broken", "broken"),
+        "readme": POOL.submit(_readme_runs, release, base / "clone"),
+    }
 
 
 def test_meta_release_has_no_solutions_and_no_hidden_tests(release):
@@ -60,56 +77,43 @@ def _points(json_path) -> dict:
     return res, per
 
 
-def test_meta_student_release_runs_its_visible_tests_without_solutions(release, tmp_path):
+def _student_release_runs(release: Path, tmp_path: Path) -> dict:
+    """The student release's visible tests on the reference (without solutions/), then on the stubs as shipped."""
+    tmp_path.mkdir(parents=True)
     student = release / "student"
     copy = tmp_path / "reference"
     shutil.copytree(SOLUTIONS, copy, ignore=shutil.ignore_patterns("__pycache__"))
-    out = tmp_path / "r.json"
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "pytest",
-            "tests/questions",
-            f"--impl={copy}",
-            f"--gradescope-json={out}",
-            "-q",
-            "-p",
-            "no:cacheprovider",
-        ],
-        cwd=student,
-        capture_output=True,
-        text=True,
-        env=ENV,
-    )
-    res, per = _points(out)
+    out, out2 = tmp_path / "r.json", tmp_path / "r2.json"
+    common = [sys.executable, "-m", "pytest", "tests/questions", "-q", "-p", "no:cacheprovider"]
+    with ThreadPoolExecutor(2) as both:
+        solved = both.submit(
+            run,
+            common + [f"--impl={copy}", f"--gradescope-json={out}"],
+            cwd=student,
+            capture_output=True,
+            text=True,
+            env=ENV,
+        )
+        stubs = both.submit(
+            run, common + [f"--gradescope-json={out2}"], cwd=student, capture_output=True, text=True, env=ENV
+        )
+        return {"proc": solved.result(), "out": out, "stubs": stubs.result(), "out2": out2}
+
+
+def test_meta_student_release_runs_its_visible_tests_without_solutions(started):
+    runs = started["student"].result()
+    proc = runs["proc"]
+    res, per = _points(runs["out"])
     assert proc.returncode == 0, proc.stdout[-3000:]
     assert all(t["visibility"] == "visible" for t in res["tests"])
     assert all(score == full for score, full in per.values()), per
     # the stubs as shipped: zero, and the run completes
-    out2 = tmp_path / "r2.json"
-    subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "pytest",
-            "tests/questions",
-            f"--gradescope-json={out2}",
-            "-q",
-            "-p",
-            "no:cacheprovider",
-        ],
-        cwd=student,
-        capture_output=True,
-        text=True,
-        env=ENV,
-    )
-    res2, _ = _points(out2)
+    res2, _ = _points(runs["out2"])
     assert res2["score"] == 0 and len(res2["tests"]) == len(res["tests"])
 
 
-@pytest.mark.parametrize("kind", ["correct", "broken"])
-def test_meta_bundle_grades_on_a_simulated_autograder_root(release, tmp_path, kind):
+def _bundle_run(release: Path, tmp_path: Path, kind: str) -> Path:
+    """The bundle's run_autograder on a simulated /autograder root holding a correct or a broken submission."""
     root = tmp_path / "autograder"
     (root / "source").mkdir(parents=True)
     (root / "submission").mkdir()
@@ -124,8 +128,13 @@ def test_meta_bundle_grades_on_a_simulated_autograder_root(release, tmp_path, ki
         (root / "submission" / "sampling.py").write_text("import numpy as np\ndef sample_future_offsets(:\n")
         shutil.copyfile(os.path.join(SOLUTIONS, "bayes.py"), root / "submission" / "bayes.py")
     env = dict(ENV, AUTOGRADER_ROOT=str(root), AUTOGRADER_PYTHON=sys.executable)
-    subprocess.run([str(root / "source" / "run_autograder")], env=env, capture_output=True, timeout=300, check=True)
-    res, per = _points(root / "results" / "results.json")
+    run([str(root / "source" / "run_autograder")], env=env, capture_output=True, timeout=300, check=True)
+    return root / "results" / "results.json"
+
+
+@pytest.mark.parametrize("kind", ["correct", "broken"])
+def test_meta_bundle_grades_on_a_simulated_autograder_root(started, kind):
+    res, per = _points(started[kind].result())
     if kind == "correct":
         assert res["score"] == sum(QUESTION_POINTS.values()), per
     else:
@@ -161,18 +170,17 @@ def test_meta_release_stands_alone(release):
         assert "Guide:" in text and "Hint:" not in text, name  # the guided level
 
 
-def test_meta_release_installs_in_a_fresh_venv_and_runs_its_readme(release, tmp_path):
-    """The README's commands, in a copy of the release (as a student's clone of the template): setup, pytest (the
-    stubs score 0 and the run completes), then the reference dropped into assignment/ scores full marks, and
-    crl-compare answers."""
-    clone = tmp_path / "clone"
+def _readme_runs(release: Path, tmp_path: Path) -> dict:
+    """The README's commands, in a copy of the release (as a student's clone of the template): setup, pytest on the
+    stubs, then on the reference dropped into assignment/, and crl-compare --help."""
+    clone = tmp_path
     shutil.copytree(release / "student", clone)
     setup = _code_blocks((clone / "README.md").read_text())[0].strip()
     # --system-site-packages reuses the installed torch instead of downloading it again; the rest is verbatim
     setup = setup.replace("python3 -m venv .venv", f"{sys.executable} -m venv --system-site-packages .venv")
 
-    def run(command: str) -> subprocess.CompletedProcess:
-        return subprocess.run(
+    def sh(command: str) -> subprocess.CompletedProcess:
+        return run(
             ["bash", "-c", f"{setup} >/dev/null && {command}" if command != setup else setup],
             cwd=clone,
             capture_output=True,
@@ -181,33 +189,61 @@ def test_meta_release_installs_in_a_fresh_venv_and_runs_its_readme(release, tmp_
             timeout=900,
         )
 
-    installed = run(setup)
-    assert installed.returncode == 0, installed.stdout[-2000:] + installed.stderr[-2000:]
-    stubs = run("pytest -q -p no:cacheprovider tests/questions")
-    assert "points per question" in stubs.stdout and "Internal grader error" not in stubs.stdout, stubs.stdout[-3000:]
-    assert re.search(r"total\s+0 / \d+", stubs.stdout), stubs.stdout[-2000:]
+    runs = {"installed": sh(setup)}
+    if runs["installed"].returncode != 0:
+        return runs
+    runs["stubs"] = sh("pytest -q -p no:cacheprovider tests/questions")
     for path in Path(SOLUTIONS).glob("*.py"):
         if (clone / "assignment" / path.name).exists():
             shutil.copyfile(path, clone / "assignment" / path.name)
-    solved = run("pytest -q -p no:cacheprovider tests/questions")
+    runs["solved"] = sh("pytest -q -p no:cacheprovider tests/questions")
+    runs["compare"] = sh("crl-compare --help")
+    return runs
+
+
+def test_meta_release_installs_in_a_fresh_venv_and_runs_its_readme(started):
+    """The README's commands, in a copy of the release (as a student's clone of the template): setup, pytest (the
+    stubs score 0 and the run completes), then the reference dropped into assignment/ scores full marks, and
+    crl-compare answers."""
+    runs = started["readme"].result()
+    installed = runs["installed"]
+    assert installed.returncode == 0, installed.stdout[-2000:] + installed.stderr[-2000:]
+    stubs = runs["stubs"]
+    assert "points per question" in stubs.stdout and "Internal grader error" not in stubs.stdout, stubs.stdout[-3000:]
+    assert re.search(r"total\s+0 / \d+", stubs.stdout), stubs.stdout[-2000:]
+    solved = runs["solved"]
     assert solved.returncode == 0, solved.stdout[-3000:]
-    compare = run("crl-compare --help")
+    compare = runs["compare"]
     assert compare.returncode == 0 and "--impl" in compare.stdout, compare.stdout[-2000:] + compare.stderr[-2000:]
 
 
-@pytest.mark.parametrize("level", ["contract", "guided", "full"])
-def test_meta_stubs_score_zero_at_every_hint_level(level, tmp_path):
-    """The stubs of every hint level score 0 (and the run completes); each level adds text to the previous one."""
-    from meta_harness import grade
+HINT_LEVELS = ("contract", "guided", "full")
 
+
+@functools.cache
+def stubs_at(level: str) -> str:
+    """The generated stubs of hint level ``level``, written once per run."""
     from instructor import generate_assignment
 
-    files = generate_assignment.generate(level)
-    for name, content in files.items():
-        (tmp_path / name).write_text(content)
-    res = grade(str(tmp_path))
+    sub = RUN_DIR / "submissions" / f"stubs-{level}"
+    sub.mkdir(parents=True)
+    for name, content in generate_assignment.generate(level).items():
+        (sub / name).write_text(content)
+    return str(sub)
+
+
+def planned_gradings(item: pytest.Item) -> list[Grading]:
+    """The hint levels' stubs are graded by the harness (started when collection ends)."""
+    level = getattr(getattr(item, "callspec", None), "params", {}).get("level")
+    return [Grading(stubs_at(level))] if level else []
+
+
+@pytest.mark.parametrize("level", HINT_LEVELS)
+def test_meta_stubs_score_zero_at_every_hint_level(level):
+    """The stubs of every hint level score 0 (and the run completes); each level adds text to the previous one."""
+    res = graded(Grading(stubs_at(level)))
     assert res["score"] == 0 and res["tests"], [(t["name"], t["score"]) for t in res["tests"] if t["score"]]
     assert all("Internal grader error" not in t["output"] for t in res["tests"])
-    text = files["critic.py"]
+    text = Path(stubs_at(level), "critic.py").read_text()
     assert ("Guide:" in text) == (level != "contract") and ("Hint:" in text) == (level == "full")
     assert "is not implemented yet: see the TODO above" in text

@@ -16,10 +16,10 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import subprocess
 from pathlib import Path
 
 import pytest
+from meta_harness import run
 from meta_sandbox import (
     TOKEN,
     clean_points,
@@ -108,7 +108,7 @@ def detected(tmp_path_factory):
     cmd = [s["python"], "-m", "instructor.grade", str(s["planter"]), str(s["wrong"]), "--jobs", "1"]
     cmd += ["--out", str(out), "--no-progress", "--confine", "none", "--questions", "q6"]
     env = dict(os.environ, OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
-    s["proc"] = subprocess.run(cmd, cwd=s["grader"], capture_output=True, text=True, timeout=400, env=env)
+    s["proc"] = run(cmd, cwd=s["grader"], capture_output=True, text=True, timeout=400, env=env)
     s["before"], s["after"] = before, _state(s)
     s["planted"] = json.loads((out / f"{s['planter'].name}.json").read_text())
     s["second"] = json.loads((out / f"{s['wrong'].name}.json").read_text())
