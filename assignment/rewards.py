@@ -29,7 +29,7 @@ def goal_set_rewards(n_states: int, goal_states: Any) -> np.ndarray:
     """Indicator reward of a set of goal states: ``r[x] = 1`` if ``x`` is in ``goal_states``, else 0; ``(S,)``."""
     goal_states = state_list(goal_states, n_states, "goal_states")
     # TODO (Q6 goal_set_rewards): write this block, then delete the raise below.
-    # Contract: float64 (S,) of 0s and 1s; a goal listed twice is still 1; an empty list gives all zeros.
+    # Contract: float64 (S,) of 0s and 1s. a goal listed twice is still 1; an empty list gives all zeros.
     # Guide: Sec. 4, a collection of good states: the reward is the indicator of the set.
     raise NotImplementedError("Q6 goal_set_rewards is not implemented yet: see the TODO above")
 
@@ -42,7 +42,8 @@ def outcome_rewards(n_states: int, good_states: Any, bad_states: Any) -> np.ndar
     good = state_list(good_states, n_states, "good_states")
     bad = state_list(bad_states, n_states, "bad_states")
     # TODO (Q6 outcome_rewards): write this block, then delete the raise below.
-    # Contract: float64 (S,) in {-1, 0, 1}; a state both good and bad raises a ValueError naming it.
+    # Contract: float64 (S,) in {-1, 0, 1}. a state both good and bad raises a ValueError naming it (before any reward
+    #   is built).
     # Guide: Sec. 4, good (+1) and bad (-1) outcomes; refuse the contradictory input before building the reward.
     raise NotImplementedError("Q6 outcome_rewards is not implemented yet: see the TODO above")
 
@@ -96,3 +97,37 @@ def q_standard_error(log_ratio: np.ndarray, m: np.ndarray, rewards: np.ndarray, 
     #   term (an expectation over m you can compute exactly), and of a mean of K of them? Mind states with m = 0 and
     #   rounding that could make a variance negative.
     raise NotImplementedError("Q6 q_standard_error is not implemented yet: see the TODO above")
+
+
+# -- Q6.4 understanding: the self-normalised estimate's error -------------------------------------------------------
+def self_normalised_standard_error(logits: Any, m: Any, rewards: Any, n_samples: int) -> np.ndarray:
+    """The standard error, to first order in ``1 / n_samples`` (the delta method), of the *self-normalised* estimate
+
+        Q_sn(s, a) = sum_k exp(f(s, a, x_k)) r(x_k) / sum_k exp(f(s, a, x_k)),      x_1, ..., x_K ~ m i.i.d.,
+
+    for every ``(s, a)``: ``(S, A)`` from ``logits`` ``(S, A, S)`` (``f``, e.g. a learned critic's table; nothing
+    makes ``E_m[exp f]`` equal 1), ``m`` ``(S,)`` and ``rewards`` ``(S,)``, with ``K = n_samples``. Dividing by the
+    sum of the weights instead of ``K`` makes the estimate blind to a constant added to a row of ``f`` (an InfoNCE
+    critic's ``c(s, a)``) at the price of a bias of order ``1 / K``; the standard error here is its leading term, the
+    one that falls as ``1 / sqrt(K)``.
+
+    Entries of ``logits`` at states with ``m = 0`` are never sampled and are ignored (any value but NaN). At states with
+    ``m > 0`` a logit may be ``-inf`` (weight 0), but every ``(s, a)`` needs a finite one.
+    """
+    logits, m, rewards = check_reward_table(logits, m, rewards)
+    n_samples = check_count(n_samples, "n_samples")
+    sampled = m > 0
+    if np.any(np.isnan(logits)) or np.any(logits[..., sampled] == np.inf):
+        raise ValueError("logits must not be NaN, nor +inf at a state with m > 0")
+    if not np.all(np.isfinite(logits[..., sampled]).any(axis=-1)):
+        raise ValueError("every (s, a) needs a finite logit at some state with m > 0 (else the estimate is 0 / 0)")
+    # TODO (Q6 self_normalised_standard_error): write this block, then delete the raise below.
+    # Contract: float64 (S, A), exact (no sampling): the delta method's standard error, which falls as 1 / sqrt(K).
+    #   valid for any logits: E_m[exp f] need not be 1 (the critic is not normalised). adding a constant c(s, a) to a
+    #   row of logits changes nothing; finite for logits as large as +-1000. states with m = 0 play no part, whatever
+    #   their logit.
+    # Guide: the estimate is a ratio N / D of two means of K i.i.d. terms (exp(f) r and exp(f)), so it is not a plain
+    #   mean and the plain estimator's formula does not apply. Linearise the ratio around the means of N and D (the
+    #   delta method): which single i.i.d. term's mean does N / D then behave like, and what is its variance under m?
+    #   Keep the denominator's mean, and think about what overflows at f = 1000.
+    raise NotImplementedError("Q6 self_normalised_standard_error is not implemented yet: see the TODO above")

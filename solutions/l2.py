@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from gridworlds.exact import TIE_TOLERANCE
 from scaffolding import geometry
 from scaffolding.checks import check_pair, check_representations, check_segment, is_torch, plain_numpy
 
@@ -41,8 +42,9 @@ def l2_logits(phi: Any, psi: Any, bias: float | Any = 0.0) -> Any:
             f"phi must be (B, d) and psi (B', d) with the same d, got {tuple(phi.shape)} and {tuple(psi.shape)}"
         )
     # BEGIN SOLUTION
-    # contract: (B, B') of the input's kind (numpy in, numpy out; torch in, differentiable torch out), <= bias;
-    # contract: no (B, B', d) temporary (B = B' = 4096, d = 64 must fit in memory).
+    # contract: (B, B') of the input's kind (numpy in, numpy out; torch in, differentiable torch out).
+    # contract: every entry <= bias, also where rounding would make a squared distance slightly negative.
+    # contract: no (B, B', d) temporary: B = 2048, B' = 1024, d = 128 runs within the grader's 2 GB memory limit.
     # guided: Eq. 11 with a bias, for all B B' pairs without a (B, B', d) temporary: which parts of a squared
     # guided: distance depend on one side only? Rounding can make a tiny distance negative. Use only operations that
     # guided: numpy arrays and torch tensors share, so one code serves both.
@@ -62,19 +64,27 @@ def greedy_action_in_representation(phi_sa: Any, psi_g: Any) -> Any:
     * ``phi_sa`` ``(A, d)`` (one state's actions) and ``psi_g`` ``(d,)`` (one goal): returns an ``int``;
     * ``phi_sa`` ``(S, A, d)`` and ``psi_g`` ``(G, d)``: returns an int64 numpy array ``(S, G)`` of actions.
 
-    Ties go to the lowest action index. This is ``argmax_a`` of the ``l2`` critic for any bias.
+    Ties (the course's one tie rule, CONVENTIONS.md): actions whose squared distance lies within
+    ``gridworlds.exact.TIE_TOLERANCE`` (1e-10, absolute) of the smallest count as tied, and the lowest index among
+    them wins. So equidistant actions give the lowest index however the distances are rounded, and a real difference
+    (1e-7, say) is never a tie. This is ``argmax_a`` of the ``l2`` critic for any bias.
     """
     phi_np, psi_np, single = check_representations(phi_sa, psi_g)  # the single form as a batch of one
     # BEGIN SOLUTION
-    # contract: an int (single form) or int64 (S, G) (batch form); ties to the lowest action; vectorised.
+    # contract: an int (single form) or int64 (S, G) (batch form).
+    # contract: ties: the lowest action among those within TIE_TOLERANCE (1e-10) of the smallest squared distance.
+    # contract: vectorised: S = G = 1000, A = 5, d = 8 finishes within 10 s (no Python loop over (s, g) pairs).
     # guided: Sec. 3.2, the actor: by Eq. 11 the argmax of the logit is the nearest phi. Get all squared distances
-    # guided: between every (s, a) and every goal at once (your pairwise function helps after a reshape) and pick
-    # guided: the closest action per (s, g).
+    # guided: between every (s, a) and every goal at once and pick the closest action per (s, g). Two actions at
+    # guided: the same distance in exact arithmetic can come out of any floating-point formula a few 1e-16 apart,
+    # guided: in either order: a plain argmin would let rounding pick the action. Apply the tie rule instead.
     # full: S, A, d = phi_np.shape; d2 = -l2_logits(phi_np.reshape(S * A, d), psi_np).reshape(S, A, -1);
-    # full: np.argmin(d2, axis=1); int(...[0, 0]) for the single form.
+    # full: near = d2 <= d2.min(axis=1, keepdims=True) + TIE_TOLERANCE; np.argmax(near, axis=1) (the first True);
+    # full: int(...[0, 0]) for the single form.
     S, A, d = phi_np.shape
     distances = -l2_logits(phi_np.reshape(S * A, d), psi_np).reshape(S, A, -1)
-    actions = np.argmin(distances, axis=1).astype(np.int64)
+    near = distances <= distances.min(axis=1, keepdims=True) + TIE_TOLERANCE
+    actions = np.argmax(near, axis=1).astype(np.int64)  # the first True: the lowest index among the tied
     return int(actions[0, 0]) if single else actions
     # END SOLUTION
 
@@ -101,6 +111,47 @@ def l2_as_inner_product(phi: np.ndarray, psi: np.ndarray, bias: float) -> tuple[
     # END SOLUTION
 
 
+# -- Q5.3 understanding: every finite table is an L2 table -----------------------------------------------------------
+def l2_embedding(F: Any) -> tuple[np.ndarray, np.ndarray, float]:
+    """An exact L2 representation of a given logit table (notes, Sec. 4.1): ``(phi, psi, b)`` with
+
+        b - ||phi[i] - psi[j]||^2 == F[i, j]      for every i, j,
+
+    ``phi`` ``(B, d)``, ``psi`` ``(B', d)`` float64 and ``b`` a float, in a dimension ``d <= rank(F) + 2``, where
+    ``rank(F)`` is the numerical rank (``np.linalg.matrix_rank``'s default tolerance). ``F`` is any finite ``(B, B')``
+    table, for instance the exact ``log R`` reshaped to ``(S * A, S)``.
+    """
+    F = plain_numpy(F)
+    if F.ndim != 2 or F.size == 0 or not np.all(np.isfinite(F)):
+        raise ValueError(f"F must be a finite, non-empty (B, B') table, got shape {F.shape}")
+    # BEGIN SOLUTION
+    # contract: float64 phi (B, d) and psi (B', d) with one d <= rank(F) + 2, and a Python float b.
+    # contract: b - ||phi_i - psi_j||^2 equals F[i, j] within 1e-8 (1 + max |F|) for every pair, the squared
+    # contract: distance computed as the squared norm of the difference; this holds for entries as large as 1e4.
+    # contract: The all-zero table (rank 0) gets d <= 2.
+    # guided: expand the squared distance into b, a term of phi_i alone, a term of psi_j alone and a cross term. A
+    # guided: factorisation of F at its rank can supply the cross term; what must then hold for everything else to
+    # guided: be the one constant b, and what can the extra dimensions the contract allows do about it? Keep the
+    # guided: representations of the size of F, or rounding grows with b.
+    # full: U, s, Vt = np.linalg.svd(F); r = matrix_rank; x = U[:, :r] * sqrt(s[:r]); y = Vt[:r].T * sqrt(s[:r]) / 2
+    # full: (2 x.y = F); Kx, Ky = max |x_i|^2, max |y_j|^2; phi = [x, sqrt(Kx - |x_i|^2), 0];
+    # full: psi = [y, 0, sqrt(Ky - |y_j|^2)]; b = Kx + Ky.
+    U, singular, Vt = np.linalg.svd(F, full_matrices=False)
+    r = int(np.linalg.matrix_rank(F))
+    x = U[:, :r] * np.sqrt(singular[:r])
+    y = Vt[:r].T * np.sqrt(singular[:r]) / 2.0  # 2 x_i . y_j = F[i, j]
+    if r:  # balance the factors (x t, y / t): b = t^2 Kx + Ky / t^2 is smallest at t^4 = Ky / Kx
+        t = ((y**2).sum(1).max() / (x**2).sum(1).max()) ** 0.25
+        x, y = x * t, y / t
+    x_norms, y_norms = (x**2).sum(1), (y**2).sum(1)
+    kx, ky = float(x_norms.max()), float(y_norms.max())
+    # each padding coordinate tops its side's squared norm up to one constant, so only 2 x.y varies
+    phi = np.concatenate([x, np.sqrt(kx - x_norms)[:, None], np.zeros((len(x), 1))], axis=1)
+    psi = np.concatenate([y, np.zeros((len(y), 1)), np.sqrt(ky - y_norms)[:, None]], axis=1)
+    return phi, psi, kx + ky
+    # END SOLUTION
+
+
 # -- Q5.2 interpolation ---------------------------------------------------------------------------------------------
 def interpolate(psi_start: Any, psi_goal: Any, n_waypoints: int) -> np.ndarray:
     """``n_waypoints`` evenly spaced points on the segment from ``psi_start`` to ``psi_goal``, endpoints included:
@@ -117,7 +168,10 @@ def interpolate(psi_start: Any, psi_goal: Any, n_waypoints: int) -> np.ndarray:
 
 
 def nearest_states(points: Any, psi_all: Any) -> np.ndarray:
-    """For each point the state whose ``psi`` is nearest in L2, ``(n,)`` int64 (ties: lowest state index).
+    """For each point the state whose ``psi`` is nearest in L2, ``(n,)`` int64.
+
+    Ties as in ``greedy_action_in_representation``: states whose squared distance lies within
+    ``gridworlds.exact.TIE_TOLERANCE`` (1e-10) of the smallest count as tied, and the lowest state index wins.
 
     Args:
         points: ``(n, d)``; psi_all: ``(S, d)``, the representation of every state.
@@ -126,20 +180,22 @@ def nearest_states(points: Any, psi_all: Any) -> np.ndarray:
     if points.ndim != 2 or psi_all.ndim != 2 or points.shape[1] != psi_all.shape[1]:
         raise ValueError(f"points must be (n, d) and psi_all (S, d), got {points.shape} and {psi_all.shape}")
     # BEGIN SOLUTION
-    # contract: int64 (n,), ties to the lowest state index, vectorised.
+    # contract: int64 (n,); ties: the lowest state among those within TIE_TOLERANCE (1e-10) of the smallest squared
+    # contract: distance; vectorised.
     # guided: the pairwise squared distances between the points and every state's representation are one call of a
-    # guided: function you wrote; pick the closest state per point.
-    # full: np.argmin(-l2_logits(points, psi_all), axis=1).
-    return np.argmin(-l2_logits(points, psi_all), axis=1).astype(np.int64)
+    # guided: function you wrote; pick the closest state per point with the same tie rule as the greedy action.
+    # full: d2 = -l2_logits(points, psi_all); np.argmax(d2 <= d2.min(axis=1, keepdims=True) + TIE_TOLERANCE, axis=1).
+    distances = -l2_logits(points, psi_all)
+    return np.argmax(distances <= distances.min(axis=1, keepdims=True) + TIE_TOLERANCE, axis=1).astype(np.int64)
     # END SOLUTION
 
 
 def waypoints(psi_all: Any, start: int, goal: int, n_waypoints: int) -> np.ndarray:
     """Waypoint states from ``start`` to ``goal`` (given: ``scaffolding.geometry.waypoints`` with your
     ``interpolate`` and ``nearest_states``); begins at ``start`` and ends at ``goal``."""
-    return geometry.waypoints(sys.modules[__name__], psi_all, start, goal, n_waypoints)
+    return geometry.waypoints(psi_all, start, goal, n_waypoints, module=sys.modules[__name__])
 
 
 def coordinate_greedy_policy(P: np.ndarray, cells: np.ndarray) -> np.ndarray:
     """Greedy steps in ``(row, col)`` for comparison (given: ``scaffolding.geometry.coordinate_greedy_policy``)."""
-    return geometry.coordinate_greedy_policy(sys.modules[__name__], P, cells)
+    return geometry.coordinate_greedy_policy(P, cells, module=sys.modules[__name__])

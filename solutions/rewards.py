@@ -27,7 +27,8 @@ def goal_set_rewards(n_states: int, goal_states: Any) -> np.ndarray:
     """Indicator reward of a set of goal states: ``r[x] = 1`` if ``x`` is in ``goal_states``, else 0; ``(S,)``."""
     goal_states = state_list(goal_states, n_states, "goal_states")
     # BEGIN SOLUTION
-    # contract: float64 (S,) of 0s and 1s; a goal listed twice is still 1; an empty list gives all zeros.
+    # contract: float64 (S,) of 0s and 1s.
+    # contract: a goal listed twice is still 1; an empty list gives all zeros.
     # guided: Sec. 4, a collection of good states: the reward is the indicator of the set.
     # full: r = np.zeros(n_states); r[goal_states] = 1.0.
     r = np.zeros(n_states)
@@ -44,7 +45,8 @@ def outcome_rewards(n_states: int, good_states: Any, bad_states: Any) -> np.ndar
     good = state_list(good_states, n_states, "good_states")
     bad = state_list(bad_states, n_states, "bad_states")
     # BEGIN SOLUTION
-    # contract: float64 (S,) in {-1, 0, 1}; a state both good and bad raises a ValueError naming it.
+    # contract: float64 (S,) in {-1, 0, 1}.
+    # contract: a state both good and bad raises a ValueError naming it (before any reward is built).
     # guided: Sec. 4, good (+1) and bad (-1) outcomes; refuse the contradictory input before building the reward.
     # full: both = np.intersect1d(good, bad); raise ValueError if both.size; r = zeros; r[good] = 1; r[bad] = -1.
     both = np.intersect1d(good, bad)
@@ -116,4 +118,48 @@ def q_standard_error(log_ratio: np.ndarray, m: np.ndarray, rewards: np.ndarray, 
         terms = np.where(m > 0, np.exp(log_ratio) * rewards, 0.0)
     mean, second = terms @ m, (terms**2) @ m
     return np.sqrt(np.maximum(second - mean**2, 0.0) / n_samples)
+    # END SOLUTION
+
+
+# -- Q6.4 understanding: the self-normalised estimate's error -------------------------------------------------------
+def self_normalised_standard_error(logits: Any, m: Any, rewards: Any, n_samples: int) -> np.ndarray:
+    """The standard error, to first order in ``1 / n_samples`` (the delta method), of the *self-normalised* estimate
+
+        Q_sn(s, a) = sum_k exp(f(s, a, x_k)) r(x_k) / sum_k exp(f(s, a, x_k)),      x_1, ..., x_K ~ m i.i.d.,
+
+    for every ``(s, a)``: ``(S, A)`` from ``logits`` ``(S, A, S)`` (``f``, e.g. a learned critic's table; nothing
+    makes ``E_m[exp f]`` equal 1), ``m`` ``(S,)`` and ``rewards`` ``(S,)``, with ``K = n_samples``. Dividing by the
+    sum of the weights instead of ``K`` makes the estimate blind to a constant added to a row of ``f`` (an InfoNCE
+    critic's ``c(s, a)``) at the price of a bias of order ``1 / K``; the standard error here is its leading term, the
+    one that falls as ``1 / sqrt(K)``.
+
+    Entries of ``logits`` at states with ``m = 0`` are never sampled and are ignored (any value but NaN). At states with
+    ``m > 0`` a logit may be ``-inf`` (weight 0), but every ``(s, a)`` needs a finite one.
+    """
+    logits, m, rewards = check_reward_table(logits, m, rewards)
+    n_samples = check_count(n_samples, "n_samples")
+    sampled = m > 0
+    if np.any(np.isnan(logits)) or np.any(logits[..., sampled] == np.inf):
+        raise ValueError("logits must not be NaN, nor +inf at a state with m > 0")
+    if not np.all(np.isfinite(logits[..., sampled]).any(axis=-1)):
+        raise ValueError("every (s, a) needs a finite logit at some state with m > 0 (else the estimate is 0 / 0)")
+    # BEGIN SOLUTION
+    # contract: float64 (S, A), exact (no sampling): the delta method's standard error, which falls as 1 / sqrt(K).
+    # contract: valid for any logits: E_m[exp f] need not be 1 (the critic is not normalised).
+    # contract: adding a constant c(s, a) to a row of logits changes nothing; finite for logits as large as +-1000.
+    # contract: states with m = 0 play no part, whatever their logit.
+    # guided: the estimate is a ratio N / D of two means of K i.i.d. terms (exp(f) r and exp(f)), so it is not a
+    # guided: plain mean and the plain estimator's formula does not apply. Linearise the ratio around the means of N
+    # guided: and D (the delta method): which single i.i.d. term's mean does N / D then behave like, and what is its
+    # guided: variance under m? Keep the denominator's mean, and think about what overflows at f = 1000.
+    # full: w = exp(f - max_x f) on states with m > 0 (0 elsewhere); D = w @ m; theta = (w * r) @ m / D;
+    # full: return sqrt((w**2 * (r - theta)**2) @ m / K) / D (theta per (s, a), broadcast over x).
+    safe = np.where(sampled, logits, -np.inf)
+    top = safe.max(axis=-1, keepdims=True)  # finite by the check above
+    with np.errstate(invalid="ignore"):
+        w = np.where(sampled, np.exp(safe - top), 0.0)  # the weights, rescaled per row (the estimate cannot tell)
+    mean_weight = w @ m
+    theta = (w * rewards) @ m / mean_weight  # where the estimate converges
+    centred = w * (rewards - theta[..., None])  # the linearised term: w (r - theta) / E[w]
+    return np.sqrt((centred**2) @ m / n_samples) / mean_weight
     # END SOLUTION

@@ -8,10 +8,10 @@ states, and for the estimator's standard error the spread of many simulated esti
 from __future__ import annotations
 
 import numpy as np
+import problems
 import pytest
 
 from crl_autograder import feedback as fb
-from crl_autograder import problems
 
 pytestmark = pytest.mark.question("q6")
 
@@ -32,7 +32,48 @@ def test_q6_goal_set_rewards(student):
     )
 
 
-@pytest.mark.points(2)
+@pytest.mark.points(0.5)
+def test_q6_goal_set_rewards_repeats_and_empty(student):
+    """A goal listed twice is still 1 (an indicator, not a count); an empty goal list gives all zeros."""
+    for goals, want in (([3, 1, 3], np.array([0, 1, 0, 1, 0.0])), ([], np.zeros(5))):
+        shown = f"goal_set_rewards(5, {goals})"
+        got = fb.array(student.call("goal_set_rewards", 5, goals, shown=shown), checked=shown, name="r", shape=(5,))
+        fb.close(
+            got,
+            want,
+            checked=shown,
+            name="r",
+            labels=("x",),
+            atol=0,
+            hint="a goal listed twice is still 1 (set the entries, do not add them up); no goals, no reward",
+        )
+
+
+@pytest.mark.points(0.5)
+def test_q6_outcome_rewards_refuse_a_state_both_good_and_bad(student):
+    """outcome_rewards with a state that is both good and bad raises a ValueError naming that state."""
+    shown = "outcome_rewards(6, good_states=[0, 4], bad_states=[2, 4])"
+    try:
+        got = student.call("outcome_rewards", 6, [0, 4], [2, 4], shown=shown)
+    except fb.Feedback as e:
+        text = str(e)
+        if "ValueError" in text and "4" in text.split("ValueError", 1)[1]:
+            return
+        raise fb.fail(
+            shown,
+            expected="a ValueError whose message names state 4",
+            got=text.split("\n", 1)[0],
+            hint="check for states that are both good and bad first, and name them in the message",
+        ) from None
+    raise fb.fail(
+        shown,
+        expected="a ValueError naming state 4 (both good and bad)",
+        got=f"a return value {fb.type_name(got)}",
+        hint="a state listed as both good and bad is a contradiction: raise ValueError naming it, before building r",
+    )
+
+
+@pytest.mark.points(1.5)
 def test_q6_outcome_rewards(student):
     """outcome_rewards(S, good, bad) is +1 on good states, -1 on bad ones, 0 elsewhere."""
     shown = "outcome_rewards(5, good_states=[0, 3], bad_states=[2])"
@@ -77,7 +118,7 @@ def _problem():
     return M, m, np.log(R), r
 
 
-@pytest.mark.points(3)
+@pytest.mark.points(2)
 def test_q6_q_from_all_states_weighted_by_marginal_is_exact(student):
     """q_from_samples(log R, r, weights=m) over all states equals M @ r exactly."""
     M, m, logR, r = _problem()
@@ -101,7 +142,7 @@ def test_q6_q_from_all_states_weighted_by_marginal_is_exact(student):
     )
 
 
-@pytest.mark.points(2)
+@pytest.mark.points(1.5)
 def test_q6_q_from_sampled_states(student):
     """With K states drawn from m and no weights, q_from_samples is the plain mean of exp(f) r (close to M @ r)."""
     M, m, logR, r = _problem()
@@ -148,7 +189,7 @@ def test_q6_q_from_sampled_states(student):
         fb.close(got, M @ r, checked=shown, name="Q", labels=("s", "a"), atol=0, rtol=0)
 
 
-@pytest.mark.points(2)
+@pytest.mark.points(1)
 def test_q6_q_with_minus_inf_logits(student):
     """Logits of -inf (R = 0) contribute 0, also when the reward is negative; no NaN."""
     logits = np.array([[0.0, -np.inf, np.log(2.0)]])
@@ -172,7 +213,7 @@ def _estimates(logR: np.ndarray, r: np.ndarray, m: np.ndarray, K: int, repeats: 
     return R_r[:, :, xs].mean(-1).transpose(2, 0, 1)
 
 
-@pytest.mark.points(2)
+@pytest.mark.points(1.5)
 def test_q6_q_standard_error_matches_simulation(student):
     """q_standard_error(log R, m, r, K) is the spread of K-sample estimates (simulated here), falling as 1/sqrt(K)."""
     M, m, logR, r = _problem()
@@ -225,4 +266,115 @@ def test_q6_q_standard_error_matches_simulation(student):
         atol=1e-12,
         rtol=1e-9,
         hint="the standard error of a K-sample mean falls as 1 / sqrt(K)",
+    )
+
+
+# -- Q6.4 understanding: the self-normalised estimate's error -------------------------------------------------------
+def critic_logits(logR: np.ndarray, seed: int = 76) -> np.ndarray:
+    """A stand-in for a learned critic: log R plus a per-(s, a) offset (an InfoNCE constant, up to about +-1.5) and
+    noise, so E_m[exp f] is not 1."""
+    rng = np.random.default_rng(seed)
+    S, A, _ = logR.shape
+    return logR + rng.normal(scale=0.7, size=(S, A, 1)) + rng.normal(scale=0.3, size=logR.shape)
+
+
+def sn_hint(got: np.ndarray, f: np.ndarray, m: np.ndarray, r: np.ndarray, K: int) -> str:
+    """A hint naming the cause when ``got`` matches a known wrong formula (computed on moderate logits)."""
+    w = np.where(m > 0, np.exp(np.where(m > 0, f, 0.0)), 0.0)
+    num, den = (w * r) @ m, w @ m
+    plain = np.sqrt(np.maximum((w**2 * r**2) @ m - num**2, 0.0) / K)
+    unnormalised = np.sqrt((w**2 * (r - num[..., None]) ** 2) @ m / K)
+    theta = num / den
+    no_den = np.sqrt((w**2 * (r - theta[..., None]) ** 2) @ m / K)
+    numerator_centred = np.sqrt((w**2 * (r - num[..., None]) ** 2) @ m / K) / den
+
+    def near(x: np.ndarray) -> bool:
+        return bool(np.allclose(got, x, rtol=1e-3, atol=1e-12))
+
+    if near(plain):
+        return (
+            "that is the plain estimator's standard error (a mean of exp(f) r over K): here the denominator is the "
+            "random sum of the weights, whose fluctuations are correlated with the numerator's"
+        )
+    if near(unnormalised) or near(no_den):
+        return "E_m[exp f] is not 1 for these logits (a critic is not normalised): keep the denominator's mean"
+    if near(numerator_centred):
+        return "centre the term at the ratio's limit theta = E_m[exp(f) r] / E_m[exp f], not at E_m[exp(f) r]"
+    return (
+        "the estimate is a ratio of two correlated means; linearise it around their means (the delta method) and take "
+        "the variance under m of the one term it reduces to, divided by K"
+    )
+
+
+@pytest.mark.points(1)
+def test_q6_self_normalised_standard_error_matches_simulation(student):
+    """self_normalised_standard_error(f, m, r, K) is the spread of simulated self-normalised estimates (K = 200, 8000
+    repeats, seed 78; 5 standard errors of a sample standard deviation plus 2/K for the first-order formula)."""
+    M, m, logR, r = _problem()
+    f = critic_logits(logR)
+    K, repeats = 200, 8000
+    shown = f"self_normalised_standard_error(f, m, r, n_samples={K})"
+    inputs = "random MDP S=6, A=3 (seed 71), f = log R + a per-(s, a) offset + noise (seed 76), r ~ N(0, 1) (seed 73)"
+    got = fb.array(
+        student.call("self_normalised_standard_error", f, m, r, K, shown=shown),
+        checked=shown,
+        name="se",
+        shape=(6, 3),
+        inputs=inputs,
+        finite=True,
+    )
+    rng = np.random.default_rng(78)
+    weights = np.exp(f)
+    chunks = []
+    for _ in range(8):
+        xs = rng.choice(len(m), size=(repeats // 8, K), p=m)
+        w = weights[:, :, xs]  # (S, A, repeats / 8, K)
+        chunks.append((w * r[xs]).sum(-1) / w.sum(-1))
+    est = np.concatenate(chunks, axis=-1)  # (S, A, repeats)
+    spread = est.std(axis=-1, ddof=1)
+    centred = est - est.mean(axis=-1, keepdims=True)
+    kurt = (centred**4).mean(axis=-1) / (centred**2).mean(axis=-1) ** 2
+    tol = spread * (5 * np.sqrt((kurt - 1) / (4 * repeats)) + 2.0 / K)
+    bad = np.abs(got - spread) > tol
+    if bad.any():
+        i = np.unravel_index(np.argmax(np.abs(got - spread) / tol), got.shape)
+        raise fb.fail(
+            shown,
+            inputs=inputs,
+            expected=f"the standard deviation of {repeats} simulated {K}-sample self-normalised estimates, e.g. "
+            f"{spread[i]:.5f} at (s, a) = {tuple(map(int, i))} (+- {tol[i]:.5f})",
+            got=f"{got[i]:.5f}",
+            hint=sn_hint(got, f, m, r, K),
+        )
+
+
+@pytest.mark.points(0.5)
+def test_q6_self_normalised_standard_error_ignores_row_constants(student):
+    """Adding a constant c(s, a) to each row of the logits (here from -800 to +1000) changes nothing, and no entry
+    overflows."""
+    M, m, logR, r = _problem()
+    f = critic_logits(logR)
+    shift = np.linspace(-800.0, 1000.0, f.shape[0] * f.shape[1]).reshape(f.shape[0], f.shape[1], 1)
+    shown = "self_normalised_standard_error(f, m, r, 50)"
+    base = fb.array(student.call("self_normalised_standard_error", f, m, r, 50, shown=shown), checked=shown, name="se")
+    shown_shift = "self_normalised_standard_error(f + c(s, a), m, r, 50) with c from -800 to 1000"
+    got = fb.array(
+        student.call("self_normalised_standard_error", f + shift, m, r, 50, shown=shown_shift),
+        checked=shown_shift,
+        name="se",
+        shape=base.shape,
+        finite=True,
+        hint="exp(1000) overflows and exp(-800) underflows to 0: the estimate cannot see a constant added to a row "
+        "of f, so subtract each (s, a) row's own largest logit before exponentiating",
+    )
+    fb.close(
+        got,
+        base,
+        checked=f"{shown_shift} against {shown}",
+        name="se",
+        labels=("s", "a"),
+        atol=1e-12,
+        rtol=1e-9,
+        hint="a constant added to a row of f cancels between numerator and denominator: shift each (s, a) row by its "
+        "own largest logit (not one global maximum) before exponentiating",
     )
