@@ -9,11 +9,12 @@ trained critic (greedy steps in representation space get around walls) is ``benc
 from __future__ import annotations
 
 import numpy as np
+import problems
 import pytest
 import torch
 
 import gridworlds
-from crl_autograder import problems, truth
+from gridworlds import exact as truth
 from solutions import critic, policy, rewards, sampling
 
 
@@ -74,7 +75,7 @@ def test_redrawn_offsets_are_within_gamma_to_the_T_of_the_occupancy_and_clipping
     mu = np.full(S, 1 / S)
     np.testing.assert_allclose(mu @ P_pi, mu, atol=1e-12)
     p_sa = mu[:, None] * pi
-    target = p_sa[:, :, None] * truth.occupancy(P, pi, gamma)
+    target = p_sa[:, :, None] * truth.discounted_occupancy(P, pi, gamma)
     steps = [P]  # P_k = P P_pi^(k - 1), the law of s_{t + k}
     for _ in range(T - 1):
         steps.append(steps[-1] @ P_pi)
@@ -97,7 +98,7 @@ def test_monte_carlo_occupancy_error_shrinks_at_the_one_over_root_n_rate():
     """Claim: ``monte_carlo_occupancy``'s Frobenius error is ``sqrt(sum_sa (1 - sum_x M^2) / n)`` (multinomial)."""
     env, P = problems.grid("open", 3, 0.2)
     pi, gamma = problems.random_policy(9, 5, seed=3), 0.8
-    M = truth.occupancy(P, pi, gamma)
+    M = truth.discounted_occupancy(P, pi, gamma)
     rng = np.random.default_rng(0)
     sizes = np.array([100, 400, 1600])
     errors = np.array([np.linalg.norm(sampling.monte_carlo_occupancy(P, pi, gamma, int(n), rng) - M) for n in sizes])
@@ -240,3 +241,50 @@ def test_the_benchmark_says_when_a_claim_fails():
     walls[1, 1] = True
     cells = np.array([[0, 0], [2, 2], [0, 2]])
     np.testing.assert_array_equal(module.segment_crosses_wall(cells, walls)[0], [False, True, False])
+
+
+# -- notes 4.1: the L2 dimension threshold min(rank + 2, S) ------------------------------------------------------
+# The notes state the threshold and leave the construction to Q5; the two constructions are checked here (staff side,
+# not shipped), so that the threshold the notes print is backed by an exact computation.
+def _l2_embedding_rank_plus_two(L: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """``(phi, psi, b)`` in dimension ``rank(L) + 2``: factor ``L = X Y^T`` and pad two norm-equalising coordinates."""
+    U, sing, Vt = np.linalg.svd(L, full_matrices=False)
+    r = int(np.sum(sing > sing[0] * 1e-12))
+    x, y = U[:, :r] * sing[:r], 0.5 * Vt[:r].T  # 2 x_i . y_j = L_ij
+    nx, ny = (x**2).sum(1), (y**2).sum(1)
+    phi = np.hstack([x, np.sqrt(nx.max() - nx)[:, None], np.zeros((len(x), 1))])
+    psi = np.hstack([y, np.zeros((len(y), 1)), np.sqrt(ny.max() - ny)[:, None]])
+    return phi, psi, float(nx.max() + ny.max())
+
+
+def _l2_embedding_one_axis_per_goal(L: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """``(phi, psi, b)`` in dimension ``S`` (the number of goals): ``psi_j = e_j``, ``phi_ij = (L_ij + t_i) / 2`` with
+    ``t_i`` a root of the quadratic that makes ``||phi_i||^2 = t_i + b - 1``, and ``b`` large enough for real roots."""
+    S = L.shape[1]
+    s1, s2 = L.sum(1), (L**2).sum(1)
+    # S t^2 + (2 s1 - 4) t + (s2 - 4 b + 4) = 0 has real roots iff b >= (4 S (s2 + 4) - (2 s1 - 4)^2) / (16 S)
+    b = float(((4 * S * (s2 + 4) - (2 * s1 - 4) ** 2) / (16 * S)).max() + 1.0)
+    t = (-(2 * s1 - 4) + np.sqrt((2 * s1 - 4) ** 2 - 4 * S * (s2 - 4 * b + 4))) / (2 * S)
+    return (L + t[:, None]) / 2, np.eye(S), b
+
+
+@pytest.mark.parametrize("construction", [_l2_embedding_rank_plus_two, _l2_embedding_one_axis_per_goal])
+def test_l2_logits_represent_any_table_in_dimension_min_rank_plus_two_and_s(construction):
+    """Claim (notes 4.1): an L2 critic is exact in dimension min(rank(L) + 2, S): d = S = 104 for four_rooms'
+    full-rank log R (rank + 2 = 106), d = rank + 2 for a low-rank table."""
+    from gridworlds import exact
+
+    env = gridworlds.make("four_rooms", slip=0.1).unwrapped
+    S, A = env.n_states, env.n_actions
+    M = exact.discounted_occupancy(env.P, gridworlds.uniform_policy(S, A), 0.9)
+    rng = np.random.default_rng(0)
+    tables = {
+        "four_rooms log R": np.log(M / exact.marginal(M, np.full((S, A), 1 / (S * A)))).reshape(S * A, S),
+        "rank 3": rng.normal(size=(40, 3)) @ rng.normal(size=(3, 30)),
+    }
+    for name, L in tables.items():
+        phi, psi, b = construction(L)
+        logits = b - ((phi[:, None, :] - psi[None, :, :]) ** 2).sum(-1)
+        assert np.abs(logits - L).max() < 1e-8 * max(1.0, abs(b)), f"{construction.__name__} is not exact on {name}"
+        want = np.linalg.matrix_rank(L) + 2 if construction is _l2_embedding_rank_plus_two else L.shape[1]
+        assert phi.shape[1] == psi.shape[1] == want, f"{construction.__name__}: dimension {phi.shape[1]} on {name}"
