@@ -20,8 +20,9 @@ here draws the offset *first* and then an anchor time that leaves room for it (`
 ``s_{t + Delta}`` given ``(s_t, a_t, Delta)`` has exactly the ``Delta``-step distribution, whatever ``t`` is. So for
 stationary data (the uniform policy with uniform starts) the positives follow ``p_sa[s, a] M[s, a, x]`` up to the
 small bias of never drawing an offset above ``T``; clipping ``t + Delta`` at ``T`` instead would pile pairs onto the
-last state of every trajectory (``trajectory_end_bias`` asks how many). With non-stationary data (a fixed start
-state) the law this sampler follows can still be computed exactly by enumerating every ``(i, t, Delta)``.
+last state of every trajectory (``trajectory_end_bias`` asks how many, for trajectories of unequal lengths). With
+non-stationary data (a fixed start state) the law this sampler follows can still be computed exactly by enumerating
+every ``(i, t, Delta)``.
 """
 
 from __future__ import annotations
@@ -47,8 +48,8 @@ def sample_future_offsets(gamma: float, size: int, rng: np.random.Generator) -> 
     """
     gamma, size, rng = check_gamma(gamma), check_count(size, "size"), check_rng(rng)
     # TODO (Q1 sample_future_offsets): write this block, then delete the raise below.
-    # Contract: int64 (size,), every entry >= 1, mean 1 / (1 - gamma); gamma = 0 gives all ones; the same rng seed gives
-    #   the same offsets.
+    # Contract: integers (size,), every entry >= 1, following Pr(Delta = k) = (1 - gamma) gamma^(k - 1) (mean 1 / (1 -
+    #   gamma)); gamma = 0 gives all ones; the same rng seed gives the same offsets, another seed others.
     # Guide: Eq. 5 read as a sampling recipe: the offset counts the steps until the first "success" of a coin that lands
     #   with probability 1 - gamma. Check which support your sampler uses (0 or 1 first).
     raise NotImplementedError("Q1 sample_future_offsets is not implemented yet: see the TODO above")
@@ -84,8 +85,9 @@ def sample_positive_pairs(
     batch_size, gamma, rng = check_count(batch_size, "batch_size"), check_gamma(gamma), check_rng(rng)
     n_trajectories, horizon = actions.shape
     # TODO (Q1 sample_positive_pairs): write this block, then delete the raise below.
-    # Contract: three int64 (batch_size,) arrays following the law of the docstring exactly; deterministic in rng; no
-    #   Python loop over the batch (a loop over redraw rounds is fine); works for T = 1.
+    # Contract: three integer (batch_size,) arrays following the law of the docstring exactly (trajectory, offset and
+    #   anchor as stated); the same rng seed gives the same triples, another seed others; no Python loop over the batch
+    #   (a loop over redraw rounds is fine).
     # Guide: these are Eq. 9's positives. Draw the offsets first (with sample_future_offsets), deal with the ones that
     #   do not fit in a trajectory of T steps by redrawing them, and only then choose the trajectory and an anchor time
     #   that leaves room for each offset. Think about why clipping t + Delta at T would be wrong.
@@ -108,8 +110,8 @@ def occupancy_from_pairs(
     """
     states, actions, futures = check_triples(states, actions, futures)
     # TODO (Q1 occupancy_from_pairs): write this block, then delete the raise below.
-    # Contract: M_hat (S, A, S) float64 and counts (S, A) int64 as in the docstring; rows without triples are all 0 (no
-    #   division by zero, no nan); vectorised.
+    # Contract: M_hat (S, A, S) float and counts (S, A) integer as in the docstring, each row with triples divided by
+    #   its own count; rows without triples are all 0 (no division by zero, no nan).
     # Guide: count the triples per (s, a, x) in one table, get the per-(s, a) counts from it, and normalise only the
     #   rows that have data. A flat index of the three integers lets one counting call do the whole table.
     raise NotImplementedError("Q1 occupancy_from_pairs is not implemented yet: see the TODO above")
@@ -139,33 +141,57 @@ def monte_carlo_occupancy(
     gamma, n_samples, rng = check_gamma(gamma), check_count(n_samples, "n_samples"), check_rng(rng)
     S, A, _ = P.shape
     # TODO (Q1 monte_carlo_occupancy): write this block, then delete the raise below.
-    # Contract: float64 (S, A, S), rows summing to 1, each entry within a few standard errors sqrt(M (1 - M) / n) of the
-    #   exact M; deterministic in rng; a loop over time steps is fine, a loop over samples is not.
+    # Contract: float (S, A, S), rows summing to 1: an estimate by simulation, not the exact M. The n_samples futures of
+    #   each (s, a) are independent draws from M[s, a], so with n_samples = 1 every row is one-hot and, across seeds,
+    #   each entry spreads with variance M (1 - M) / n around the exact M. The same rng seed gives the same estimate,
+    #   another seed another. A loop over time steps is fine, one over samples is not.
     # Guide: Eq. 5 by simulation: run S * A * n_samples chains side by side, each with its own offset. The first step
     #   follows the chosen action, the later ones the policy's state-to-state kernel. Advance only the chains whose
     #   offset is not used up, then count where the chains ended per (s, a).
     raise NotImplementedError("Q1 monte_carlo_occupancy is not implemented yet: see the TODO above")
 
 
-# -- Q1.4 understanding: trajectory ends ----------------------------------------------------------------------------
-def trajectory_end_bias(gamma: float, horizon: int) -> tuple[float, float]:
-    """What trajectory ends do to positive pairs, exactly, for trajectories of ``T = horizon`` steps.
+# -- Q1.4 understanding: trajectory ends of unequal lengths --------------------------------------------------------
+def _check_horizons(horizons: Any) -> np.ndarray:
+    """``horizons`` as a 1-D int64 array of positive integers (a copy); a ``ValueError`` saying what came otherwise."""
+    values = np.asarray(horizons)
+    if values.ndim != 1 or values.size == 0:
+        raise ValueError(f"horizons must be a non-empty 1-D sequence of trajectory lengths, got shape {values.shape}")
+    if values.dtype == bool or not np.issubdtype(values.dtype, np.integer):
+        raise ValueError(f"horizons must hold integers (numbers of transitions), got dtype {values.dtype}")
+    if values.min() < 1:
+        raise ValueError(f"every horizon must be >= 1 transition, got {int(values.min())}")
+    return values.astype(np.int64)
 
-    Two ways of handling an offset that does not fit:
 
-    * **clipping**: ``t`` uniform on ``{0, ..., T - 1}``, ``Delta`` geometric, future ``states[i, min(t + Delta, T)]``.
-      Return the probability that a pair is clipped (``t + Delta > T``): those pairs all land on the trajectory's
-      last state whatever their offset.
-    * **redrawing** (``sample_positive_pairs``): the offset law becomes the geometric law conditioned on
-      ``Delta <= T``. Return its total-variation distance to the geometric law.
+def trajectory_end_bias(gamma: float, horizons: Any) -> tuple[float, float]:
+    """What trajectory ends do to positive pairs, exactly, for a dataset of ``n`` trajectories of unequal lengths:
+    trajectory ``i`` has ``T_i = horizons[i] >= 1`` transitions (states ``0..T_i``). ``Delta`` is geometric as in
+    ``sample_future_offsets``. Two ways of handling an offset that does not fit:
+
+    * **clipping**: the anchor ``(i, t)`` is uniform over all ``sum_i T_i`` transitions of the dataset, and the future
+      is ``states[i, min(t + Delta, T_i)]``. Return the probability that a pair is clipped (``t + Delta > T_i``):
+      those pairs all land on their trajectory's last state whatever their offset.
+    * **redrawing** (``sample_positive_pairs``'s scheme): ``i`` is uniform on ``{0, ..., n - 1}``, ``Delta`` is
+      redrawn until ``Delta <= T_i``, then ``t`` is uniform on ``{0, ..., T_i - Delta}``. Return the total-variation
+      distance between the law of ``Delta`` over the whole batch and the geometric law.
+
+    With equal lengths both reduce to the case lecture notes 01 section 1.3 derives.
+
+    Args:
+        gamma: discount factor in ``[0, 1)``.
+        horizons: the trajectory lengths ``T_i``, a non-empty 1-D sequence of positive integers (any order).
 
     Returns:
         ``(clipped_fraction, redraw_bias)``, two floats in ``[0, 1]``.
     """
-    gamma, horizon = check_gamma(gamma), check_count(horizon, "horizon")
+    gamma, horizons = check_gamma(gamma), _check_horizons(horizons)
     # TODO (Q1 trajectory_end_bias): write this block, then delete the raise below.
-    # Contract: two Python floats, exact (not estimated by sampling) for any gamma in [0, 1) and T >= 1.
-    # Guide: both numbers are probabilities of the same kind of event: an offset that does not fit. For clipping, ask
-    #   which anchors can overshoot and how likely that is for each; for redrawing, ask how far a law moves (in total
-    #   variation) when it is conditioned on an event.
+    # Contract: two Python floats in [0, 1], exact (not estimated by sampling, relative error below 1e-9) for any gamma
+    #   in [0, 1), gamma within 1e-9 of 1 included (no cancellation in 1 - gamma^T), and any lengths; they depend on the
+    #   multiset of lengths only (not on their order); gamma = 0 gives (0.0, 0.0).
+    # Guide: both numbers come from the tail Pr(Delta > k). For clipping, ask which anchors of one trajectory can
+    #   overshoot, and how many anchors each trajectory holds. For redrawing, write the batch's offset law as a
+    #   combination of what each trajectory does to it, and compare it with the geometric law offset by offset (total
+    #   variation: the mass the geometric law has in excess). Where is the batch law below it?
     raise NotImplementedError("Q1 trajectory_end_bias is not implemented yet: see the TODO above")

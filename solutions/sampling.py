@@ -18,8 +18,9 @@ here draws the offset *first* and then an anchor time that leaves room for it (`
 ``s_{t + Delta}`` given ``(s_t, a_t, Delta)`` has exactly the ``Delta``-step distribution, whatever ``t`` is. So for
 stationary data (the uniform policy with uniform starts) the positives follow ``p_sa[s, a] M[s, a, x]`` up to the
 small bias of never drawing an offset above ``T``; clipping ``t + Delta`` at ``T`` instead would pile pairs onto the
-last state of every trajectory (``trajectory_end_bias`` asks how many). With non-stationary data (a fixed start
-state) the law this sampler follows can still be computed exactly by enumerating every ``(i, t, Delta)``.
+last state of every trajectory (``trajectory_end_bias`` asks how many, for trajectories of unequal lengths). With
+non-stationary data (a fixed start state) the law this sampler follows can still be computed exactly by enumerating
+every ``(i, t, Delta)``.
 """
 
 from __future__ import annotations
@@ -45,8 +46,9 @@ def sample_future_offsets(gamma: float, size: int, rng: np.random.Generator) -> 
     """
     gamma, size, rng = check_gamma(gamma), check_count(size, "size"), check_rng(rng)
     # BEGIN SOLUTION
-    # contract: int64 (size,), every entry >= 1, mean 1 / (1 - gamma); gamma = 0 gives all ones; the same rng seed
-    # contract: gives the same offsets.
+    # contract: integers (size,), every entry >= 1, following Pr(Delta = k) = (1 - gamma) gamma^(k - 1) (mean
+    # contract: 1 / (1 - gamma)); gamma = 0 gives all ones; the same rng seed gives the same offsets, another seed
+    # contract: others.
     # guided: Eq. 5 read as a sampling recipe: the offset counts the steps until the first "success" of a coin that
     # guided: lands with probability 1 - gamma. Check which support your sampler uses (0 or 1 first).
     # full: rng.geometric(1.0 - gamma, size=size).astype(np.int64).
@@ -84,8 +86,9 @@ def sample_positive_pairs(
     batch_size, gamma, rng = check_count(batch_size, "batch_size"), check_gamma(gamma), check_rng(rng)
     n_trajectories, horizon = actions.shape
     # BEGIN SOLUTION
-    # contract: three int64 (batch_size,) arrays following the law of the docstring exactly; deterministic in rng;
-    # contract: no Python loop over the batch (a loop over redraw rounds is fine); works for T = 1.
+    # contract: three integer (batch_size,) arrays following the law of the docstring exactly (trajectory, offset
+    # contract: and anchor as stated); the same rng seed gives the same triples, another seed others; no Python loop
+    # contract: over the batch (a loop over redraw rounds is fine).
     # guided: these are Eq. 9's positives. Draw the offsets first (with sample_future_offsets), deal with the ones
     # guided: that do not fit in a trajectory of T steps by redrawing them, and only then choose the trajectory and an
     # guided: anchor time that leaves room for each offset. Think about why clipping t + Delta at T would be wrong.
@@ -119,8 +122,8 @@ def occupancy_from_pairs(
     """
     states, actions, futures = check_triples(states, actions, futures)
     # BEGIN SOLUTION
-    # contract: M_hat (S, A, S) float64 and counts (S, A) int64 as in the docstring; rows without triples are all 0
-    # contract: (no division by zero, no nan); vectorised.
+    # contract: M_hat (S, A, S) float and counts (S, A) integer as in the docstring, each row with triples divided
+    # contract: by its own count; rows without triples are all 0 (no division by zero, no nan).
     # guided: count the triples per (s, a, x) in one table, get the per-(s, a) counts from it, and normalise only the
     # guided: rows that have data. A flat index of the three integers lets one counting call do the whole table.
     # full: flat = (s * A + a) * S + x; table = np.bincount(flat, minlength=S * A * S).reshape(S, A, S); counts =
@@ -157,8 +160,10 @@ def monte_carlo_occupancy(
     gamma, n_samples, rng = check_gamma(gamma), check_count(n_samples, "n_samples"), check_rng(rng)
     S, A, _ = P.shape
     # BEGIN SOLUTION
-    # contract: float64 (S, A, S), rows summing to 1, each entry within a few standard errors sqrt(M (1 - M) / n) of
-    # contract: the exact M; deterministic in rng; a loop over time steps is fine, a loop over samples is not.
+    # contract: float (S, A, S), rows summing to 1: an estimate by simulation, not the exact M. The n_samples futures
+    # contract: of each (s, a) are independent draws from M[s, a], so with n_samples = 1 every row is one-hot and,
+    # contract: across seeds, each entry spreads with variance M (1 - M) / n around the exact M. The same rng seed
+    # contract: gives the same estimate, another seed another. A loop over time steps is fine, one over samples is not.
     # guided: Eq. 5 by simulation: run S * A * n_samples chains side by side, each with its own offset. The first
     # guided: step follows the chosen action, the later ones the policy's state-to-state kernel. Advance only the
     # guided: chains whose offset is not used up, then count where the chains ended per (s, a).
@@ -187,29 +192,70 @@ def monte_carlo_occupancy(
     # END SOLUTION
 
 
-# -- Q1.4 understanding: trajectory ends ----------------------------------------------------------------------------
-def trajectory_end_bias(gamma: float, horizon: int) -> tuple[float, float]:
-    """What trajectory ends do to positive pairs, exactly, for trajectories of ``T = horizon`` steps.
+# -- Q1.4 understanding: trajectory ends of unequal lengths --------------------------------------------------------
+def _check_horizons(horizons: Any) -> np.ndarray:
+    """``horizons`` as a 1-D int64 array of positive integers (a copy); a ``ValueError`` saying what came otherwise."""
+    values = np.asarray(horizons)
+    if values.ndim != 1 or values.size == 0:
+        raise ValueError(f"horizons must be a non-empty 1-D sequence of trajectory lengths, got shape {values.shape}")
+    if values.dtype == bool or not np.issubdtype(values.dtype, np.integer):
+        raise ValueError(f"horizons must hold integers (numbers of transitions), got dtype {values.dtype}")
+    if values.min() < 1:
+        raise ValueError(f"every horizon must be >= 1 transition, got {int(values.min())}")
+    return values.astype(np.int64)
 
-    Two ways of handling an offset that does not fit:
 
-    * **clipping**: ``t`` uniform on ``{0, ..., T - 1}``, ``Delta`` geometric, future ``states[i, min(t + Delta, T)]``.
-      Return the probability that a pair is clipped (``t + Delta > T``): those pairs all land on the trajectory's
-      last state whatever their offset.
-    * **redrawing** (``sample_positive_pairs``): the offset law becomes the geometric law conditioned on
-      ``Delta <= T``. Return its total-variation distance to the geometric law.
+def trajectory_end_bias(gamma: float, horizons: Any) -> tuple[float, float]:
+    """What trajectory ends do to positive pairs, exactly, for a dataset of ``n`` trajectories of unequal lengths:
+    trajectory ``i`` has ``T_i = horizons[i] >= 1`` transitions (states ``0..T_i``). ``Delta`` is geometric as in
+    ``sample_future_offsets``. Two ways of handling an offset that does not fit:
+
+    * **clipping**: the anchor ``(i, t)`` is uniform over all ``sum_i T_i`` transitions of the dataset, and the future
+      is ``states[i, min(t + Delta, T_i)]``. Return the probability that a pair is clipped (``t + Delta > T_i``):
+      those pairs all land on their trajectory's last state whatever their offset.
+    * **redrawing** (``sample_positive_pairs``'s scheme): ``i`` is uniform on ``{0, ..., n - 1}``, ``Delta`` is
+      redrawn until ``Delta <= T_i``, then ``t`` is uniform on ``{0, ..., T_i - Delta}``. Return the total-variation
+      distance between the law of ``Delta`` over the whole batch and the geometric law.
+
+    With equal lengths both reduce to the case lecture notes 01 section 1.3 derives.
+
+    Args:
+        gamma: discount factor in ``[0, 1)``.
+        horizons: the trajectory lengths ``T_i``, a non-empty 1-D sequence of positive integers (any order).
 
     Returns:
         ``(clipped_fraction, redraw_bias)``, two floats in ``[0, 1]``.
     """
-    gamma, horizon = check_gamma(gamma), check_count(horizon, "horizon")
+    gamma, horizons = check_gamma(gamma), _check_horizons(horizons)
     # BEGIN SOLUTION
-    # contract: two Python floats, exact (not estimated by sampling) for any gamma in [0, 1) and T >= 1.
-    # guided: both numbers are probabilities of the same kind of event: an offset that does not fit. For clipping,
-    # guided: ask which anchors can overshoot and how likely that is for each; for redrawing, ask how far a law moves
-    # guided: (in total variation) when it is conditioned on an event.
-    # full: Pr(Delta > k) = gamma^k; clipped = mean_{t=0}^{T-1} gamma^(T - t) = gamma (1 - gamma^T) / ((1 - gamma) T);
-    # full: redraw_bias = Pr(Delta > T) = gamma^T.
-    clipped = gamma * (1.0 - gamma**horizon) / ((1.0 - gamma) * horizon)
-    return float(clipped), float(gamma**horizon)
+    # contract: two Python floats in [0, 1], exact (not estimated by sampling, relative error below 1e-9) for any
+    # contract: gamma in [0, 1), gamma within 1e-9 of 1 included (no cancellation in 1 - gamma^T), and any lengths;
+    # contract: they depend on the multiset of lengths only (not on their order); gamma = 0 gives (0.0, 0.0).
+    # guided: both numbers come from the tail Pr(Delta > k). For clipping, ask which anchors of one trajectory can
+    # guided: overshoot, and how many anchors each trajectory holds. For redrawing, write the batch's offset law as a
+    # guided: combination of what each trajectory does to it, and compare it with the geometric law offset by offset
+    # guided: (total variation: the mass the geometric law has in excess). Where is the batch law below it?
+    # full: clipping: add the overshoot probabilities of every anchor of every trajectory (a geometric series per
+    # full: trajectory) and divide by the number of anchors. Redrawing: the batch law is q(k) = g(k) w(k), w piecewise
+    # full: constant between consecutive distinct lengths (np.unique, a reversed cumulative sum); the distance is the
+    # full: sum over those intervals of max(0, 1 - w) times the geometric mass of the interval, plus the tail beyond
+    # full: the longest. Compute 1 - gamma^k as -np.expm1(k * np.log(gamma)).
+    if gamma == 0.0:  # every offset is 1: nothing overshoots, nothing is redrawn
+        return 0.0, 0.0
+    log_gamma = np.log(gamma)
+
+    def tail_complement(k: np.ndarray) -> np.ndarray:  # 1 - gamma^k = Pr(Delta <= k), without cancellation
+        return -np.expm1(k * log_gamma)
+
+    # Clipping: an anchor with T_i - t = j steps left overshoots with Pr(Delta > j) = gamma^j; trajectory i holds
+    # one anchor for each j = 1..T_i, a geometric series gamma (1 - gamma^T_i) / (1 - gamma).
+    clipped = gamma * tail_complement(horizons).sum() / ((1.0 - gamma) * horizons.sum())
+    # Redrawing: q(k) = (1/n) sum_{i: T_i >= k} g(k) / (1 - gamma^T_i) = g(k) w(k); on the interval
+    # (lengths[j - 1], lengths[j]] of consecutive distinct lengths w is constant, and beyond the longest it is 0.
+    lengths, copies = np.unique(horizons, return_counts=True)
+    w = np.cumsum((copies / tail_complement(lengths))[::-1])[::-1] / horizons.size
+    previous = np.concatenate(([0], lengths[:-1]))
+    interval_mass = gamma**previous * tail_complement(lengths - previous)  # Pr(previous < Delta <= length)
+    redraw_bias = np.sum(np.maximum(0.0, 1.0 - w) * interval_mass) + gamma ** lengths[-1]
+    return float(min(clipped, 1.0)), float(min(redraw_bias, 1.0))
     # END SOLUTION

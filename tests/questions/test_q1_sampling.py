@@ -1,18 +1,21 @@
-"""Q1 (15 points): future offsets, positive pairs from trajectories, the occupancy from samples, Monte Carlo M.
+"""Q1 (15 points): future offsets, positive pairs from trajectories, the occupancy from samples, Monte Carlo M,
+and what trajectory ends do to the pairs.
 
-Truths: the geometric law of the offset (CONVENTIONS.md), ``gridworlds.exact.discounted_occupancy`` and Monte Carlo
-tolerances of 5 standard errors at fixed seeds (a correct implementation fails one of these checks with probability
-well under 1e-4; the seeds are fixed, so grading is deterministic).
+Truths: the geometric law of the offset (CONVENTIONS.md), the exact law of the positive pairs of a dataset (every
+``(i, t, Delta)`` enumerated), ``gridworlds.exact.discounted_occupancy`` and Monte Carlo tolerances of 5 standard
+errors at fixed seeds (a correct implementation fails one of these checks with probability well under 1e-4; the
+seeds are fixed, so grading is deterministic). The estimators are graded by their law, so the exact answer in place
+of a simulation fails.
 """
 
 from __future__ import annotations
 
 import numpy as np
+import problems
 import pytest
 
 import gridworlds
 from crl_autograder import feedback as fb
-from crl_autograder import problems
 from crl_autograder.sandbox import dataset, rng
 
 pytestmark = pytest.mark.question("q1")
@@ -65,7 +68,7 @@ def test_q1_offsets_shape_dtype_support(student):
         )
 
 
-@pytest.mark.points(2)
+@pytest.mark.points(1)
 def test_q1_offsets_follow_geometric_law(student):
     """The offsets' frequencies and mean match Pr(Delta = k) = (1 - gamma) gamma^(k - 1)."""
     n, gamma = 200_000, 0.8
@@ -122,7 +125,8 @@ def _pairs(student, ds, batch, gamma, seed):
 
 @pytest.mark.points(1)
 def test_q1_pairs_come_from_the_data(student):
-    """Every positive (s_t, a_t) is a state-action pair of the dataset and the future lies later on its trajectory."""
+    """Every positive (s_t, a_t) is a state-action pair of the dataset and the future lies later on its trajectory;
+    the same rng seed gives the same triples, another seed others."""
     ds, P, pi = _uniform_data(4, 6, seed=3, size=4)
     shown, (s, a, x) = _pairs(student, ds, 500, 0.7, 4)
     valid = set()
@@ -140,42 +144,64 @@ def test_q1_pairs_come_from_the_data(student):
             got=f"{len(bad)} of {len(s)} triples that no trajectory contains, e.g. {rows}",
             hint="take the future from the same trajectory i, Delta >= 1 steps after t, never past the end",
         )
+    _, again = _pairs(student, ds, 500, 0.7, 4)
+    _, other = _pairs(student, ds, 500, 0.7, 5)
+    same = all(np.array_equal(u, v) for u, v in zip((s, a, x), again, strict=True))
+    differs = any(not np.array_equal(u, v) for u, v in zip((s, a, x), other, strict=True))
+    if not (same and differs):
+        raise fb.fail(
+            f"{shown} called twice, and once with default_rng(5)",
+            inputs="4 trajectories of 6 steps on a 4x4 open grid",
+            expected="the same triples for the same rng seed, other triples for another seed",
+            got="triples that differ between two calls with the same seed" if not same else "the same triples",
+            hint="draw every random choice (offsets, trajectories, anchors) from the rng argument, not from np.random",
+        )
+
+
+def pair_law(states: np.ndarray, actions: np.ndarray, gamma: float, n_states: int, n_actions: int) -> np.ndarray:
+    """The exact law ``(S, A, S)`` of one positive triple of ``sample_positive_pairs``'s docstring, by enumerating
+    every ``(i, t, Delta)``: ``i`` uniform, ``Delta`` geometric given ``Delta <= T``, ``t`` uniform on
+    ``0..T - Delta``."""
+    n, T = actions.shape
+    k = np.arange(1, T + 1)
+    offset_law = (1 - gamma) * gamma ** (k - 1)
+    offset_law /= offset_law.sum()
+    law = np.zeros(n_states * n_actions * n_states)
+    for delta, p_delta in zip(k, offset_law, strict=True):
+        t = np.arange(T - delta + 1)
+        flat = (states[:, t] * n_actions + actions[:, t]) * n_states + states[:, t + delta]
+        law += np.bincount(flat.ravel(), minlength=law.size) * p_delta / (n * t.size)
+    return law.reshape(n_states, n_actions, n_states)
 
 
 @pytest.mark.points(2)
-def test_q1_pairs_follow_occupancy(student):
-    """With stationary data (uniform policy, uniform starts) futures given (s, a) follow the exact M[s, a]."""
-    gamma, batch = 0.7, 200_000
-    n_traj, length = 3000, 20
+def test_q1_pairs_follow_their_exact_law(student):
+    """The triples follow their exact law on a dataset of short trajectories (every (i, t, Delta) enumerated)."""
+    gamma, batch, n_traj, length = 0.8, 200_000, 300, 5
     ds, P, pi = _uniform_data(n_traj, length, seed=5)
     shown, (s, a, x) = _pairs(student, ds, batch, gamma, 6)
     S, A = P.shape[:2]
-    M = problems.occupancy(P, pi, gamma)
-    counts = np.bincount((s * A + a) * S + x, minlength=S * A * S).reshape(S, A, S).astype(float)
-    n_sa = np.maximum(counts.sum(-1, keepdims=True), 1)
-    M_hat = counts / n_sa
-    # Two sources of noise: the pairs drawn (n_sa per row) and the finite dataset they are drawn from (each
-    # occurrence of (s, a) in the data contributes one continuation; counting it as one independent sample is
-    # conservative). The reference's own bias (offsets above T redrawn) is gamma^T = 8e-4.
-    n_data = np.bincount(ds.states[:, :-1].ravel() * A + ds.actions.ravel(), minlength=S * A).reshape(S, A, 1)
-    tol = Z * np.sqrt(M * (1 - M) * (1 / n_sa + 1 / np.maximum(n_data, 1))) + 2 * gamma**length + 1 / n_sa
-    bad = np.abs(M_hat - M) > tol
+    law = pair_law(ds.states, ds.actions, gamma, S, A)
+    got = np.bincount((s * A + a) * S + x, minlength=S * A * S).reshape(S, A, S) / batch
+    tol = Z * np.sqrt(law * (1 - law) / batch) + 1e-12
+    bad = np.abs(got - law) > tol
     if bad.any():
         idx = np.argwhere(bad)
-        order = np.argsort(-np.abs(M_hat - M)[bad])[:5]
+        order = np.argsort(-np.abs(got - law)[bad])[:5]
         rows = "\n".join(
-            f"  (s={i[0]}, a={i[1]}, future={i[2]}): exact M {M[tuple(i)]:.4f}, your pairs {M_hat[tuple(i)]:.4f}"
+            f"  (s={i[0]}, a={i[1]}, future={i[2]}): exact {law[tuple(i)]:.5f}, your pairs {got[tuple(i)]:.5f}"
             for i in idx[order]
         )
-        diag = np.mean(x == s)
+        last = np.bincount(ds.states[:, -1], minlength=S) / n_traj
         raise fb.fail(
             shown,
             inputs=f"{n_traj} trajectories of {length} steps, uniform policy on a 3x3 open grid, gamma={gamma}",
-            details=f"the empirical law of the futures differs from the exact occupancy M at {int(bad.sum())} of "
-            f"{bad.size} entries (tolerance {Z:g} standard errors):\n{rows}\n(fraction of futures equal to their own "
-            f"state: {diag:.3f})",
-            hint="Delta >= 1 geometric; the future is states[i, t + Delta]; do not clip t + Delta at the last step "
-            "(that piles mass on the final state): pick t so that t + Delta <= T",
+            details=f"the frequencies of the triples differ from their exact law (every (i, t, Delta) enumerated) at "
+            f"{int(bad.sum())} of {bad.size} entries (tolerance {Z:g} standard errors):\n{rows}\n(the trajectories' "
+            f"last states: {np.round(last, 3).tolist()})",
+            hint="draw i uniformly and independently for every pair, Delta >= 1 geometric with offsets above T "
+            "redrawn, and t uniform on 0..T - Delta; clipping t + Delta at the last step piles mass on the final "
+            "state, and reusing one trajectory or one anchor for the whole batch changes the law",
         )
 
 
@@ -189,7 +215,7 @@ class _Clock:
         self.n_states, self.n_actions, self.goals = T + 1, 5, None
 
 
-@pytest.mark.points(2)
+@pytest.mark.points(1)
 def test_q1_pairs_offsets_and_anchors_on_a_clock(student):
     """On clock trajectories (state = time) the pairs follow their exact law: the offsets the geometric law given
     Delta <= T, and for every offset the anchor t uniform on 0..T - Delta (nothing piles up on the last state)."""
@@ -251,7 +277,9 @@ def test_q1_occupancy_from_pairs_counts(student):
     out = student.call("occupancy_from_pairs", s, a, x, 3, 2, shown=shown)
     if not isinstance(out, (tuple, list)) or len(out) != 2:
         raise fb.fail(shown, expected="a tuple (M_hat, counts)", got=fb.type_name(out))
-    M_hat = fb.array(out[0], checked=shown, name="M_hat", shape=(3, 2, 3))
+    M_hat = fb.array(
+        out[0], checked=shown, name="M_hat", shape=(3, 2, 3), hint="rows with no triple stay 0 (no division by zero)"
+    )
     counts = fb.array(out[1], checked=shown, name="counts", shape=(3, 2), kind="i")
     want = np.zeros((3, 2, 3))
     want[0, 1] = [0, 0.5, 0.5]
@@ -270,7 +298,7 @@ def test_q1_occupancy_from_pairs_counts(student):
     )
 
 
-@pytest.mark.points(2)
+@pytest.mark.points(1)
 def test_q1_monte_carlo_occupancy_matches_exact(student):
     """monte_carlo_occupancy agrees with the exact M within 5 standard errors, and its rows sum to 1."""
     gamma, n = 0.8, 3000
@@ -313,39 +341,128 @@ def test_q1_monte_carlo_occupancy_matches_exact(student):
     ) if np.any(np.abs(M_mc - M) > tol) else None
 
 
-def _end_bias_truth(gamma: float, horizon: int) -> tuple[float, float]:
-    """Both trajectory-end effects by enumeration of the offset's law (no closed form): the tail
-    ``Pr(Delta > k) = 1 - sum_{j <= k} (1 - gamma) gamma^(j - 1)`` summed over the anchors."""
-    k = np.arange(1, horizon + 1)
-    tail = 1.0 - np.cumsum((1.0 - gamma) * gamma ** (k - 1))  # tail[k - 1] = Pr(Delta > k)
-    clipped = float(np.mean(tail[::-1]))  # anchor t leaves room T - t = T, ..., 1
-    return clipped, float(tail[-1])
+def _mc_problem():
+    env, P = problems.grid("open", 3, 0.2)
+    S, A = P.shape[:2]
+    return P, problems.random_policy(S, A, seed=7), "3x3 open grid with slip 0.2, a random policy (seed 7)"
 
 
-@pytest.mark.points(2)
-def test_q1_trajectory_end_bias(student):
-    """trajectory_end_bias(gamma, T): the share of clipped pairs and the redraw bias, exactly."""
-    for gamma, horizon in ((0.9, 100), (0.5, 3), (0.95, 20)):
-        shown = f"trajectory_end_bias(gamma={gamma}, horizon={horizon})"
-        out = student.call("trajectory_end_bias", gamma, horizon, shown=shown)
-        if not isinstance(out, (tuple, list)) or len(out) != 2:
-            raise fb.fail(shown, expected="a pair (clipped_fraction, redraw_bias)", got=fb.type_name(out))
-        got = np.array([float(x) for x in out])
-        want = np.array(_end_bias_truth(gamma, horizon))
-        if np.allclose(got, want, rtol=1e-9, atol=1e-12):
-            continue
-        if np.allclose(got[::-1], want, rtol=1e-9, atol=1e-12):
-            hint = "the two numbers are swapped: clipped fraction first, then the redraw bias"
-        elif abs(got[0] - want[0]) > 1e-9 * max(want[0], 1e-12):
-            hint = (
-                "clipping: average over the T anchors t = 0..T-1 the probability that the offset overshoots, "
-                "Pr(Delta > T - t) (a geometric tail; Delta >= 1)"
-            )
-        else:
-            hint = "redrawing conditions Delta on Delta <= T: its total-variation distance is Pr(Delta > T)"
+@pytest.mark.points(1)
+def test_q1_monte_carlo_occupancy_is_a_simulation(student):
+    """With one future per (s, a) every row of the estimate is one-hot (a draw, not the exact M); the same rng seed
+    gives the same estimate, another seed another."""
+    P, pi, inputs = _mc_problem()
+    S, A = P.shape[:2]
+    gamma = 0.8
+    shown = f"monte_carlo_occupancy(P, pi, gamma={gamma}, n_samples=1, rng=np.random.default_rng(21))"
+    first = fb.array(
+        student.call("monte_carlo_occupancy", P, pi, gamma, 1, rng(21), shown=shown),
+        checked=shown,
+        name="M",
+        shape=(S, A, S),
+        inputs=inputs,
+    )
+    one_hot = np.all((first == 0) | (first == 1), axis=-1) & (first.sum(-1) == 1)
+    if not one_hot.all():
+        s_a = tuple(int(i) for i in np.argwhere(~one_hot)[0])
         raise fb.fail(
             shown,
-            expected=f"({want[0]:.10g}, {want[1]:.10g}) (enumerating the offset's law)",
-            got=f"({got[0]:.10g}, {got[1]:.10g})",
-            hint=hint,
+            inputs=inputs,
+            expected="every row M[s, a] one-hot: one simulated future per (s, a), counted",
+            got=f"row {s_a} = {np.round(first[s_a], 4).tolist()} ({int((~one_hot).sum())} of {S * A} rows not one-hot)",
+            hint="simulate the chain and count where the futures land; with n_samples = 1 the estimate is one draw "
+            "per (s, a), not the exact occupancy",
         )
+    again = student.call("monte_carlo_occupancy", P, pi, gamma, 1, rng(21), shown=shown)
+    other = student.call("monte_carlo_occupancy", P, pi, gamma, 1, rng(22), shown=shown.replace("(21)", "(22)"))
+    same = isinstance(again, np.ndarray) and np.array_equal(again, first)
+    if not same or (isinstance(other, np.ndarray) and np.array_equal(other, first)):
+        raise fb.fail(
+            f"{shown} called twice, and once with default_rng(22)",
+            inputs=inputs,
+            expected="the same estimate for the same rng seed, another estimate for another seed",
+            got="estimates that differ for the same seed" if not same else "the same estimate for both seeds",
+            hint="draw every random number from the rng argument (offsets and steps), not from np.random",
+        )
+
+
+@pytest.mark.points(1)
+def test_q1_monte_carlo_occupancy_spread_across_seeds(student):
+    """Across seeds each entry spreads with variance M (1 - M) / n: the n futures of a pair are independent draws."""
+    P, pi, inputs = _mc_problem()
+    S, A = P.shape[:2]
+    gamma, n, seeds = 0.8, 8, range(100, 140)
+    M = problems.occupancy(P, pi, gamma)
+    shown = f"monte_carlo_occupancy(P, pi, gamma={gamma}, n_samples={n}, rng=np.random.default_rng(seed))"
+    ratios = []
+    for seed in seeds:
+        est = fb.array(
+            student.call("monte_carlo_occupancy", P, pi, gamma, n, rng(seed), shown=shown.replace("seed)", f"{seed})")),
+            checked=shown,
+            name="M",
+            shape=(S, A, S),
+            inputs=inputs,
+        )
+        ratios.append(np.mean((est - M) ** 2) / np.mean(M * (1 - M) / n))
+    ratios = np.array(ratios)  # one independent value per seed, each of expectation 1 for a correct estimator
+    spread, se = ratios.mean(), ratios.std(ddof=1) / np.sqrt(ratios.size)
+    if not abs(spread - 1.0) <= Z * se:
+        raise fb.fail(
+            f"{shown} for {len(seeds)} seeds {seeds.start}..{seeds.stop - 1}",
+            inputs=inputs,
+            expected="a mean squared error around the exact M equal to M (1 - M) / n on average (ratio 1, within "
+            f"{Z:g} standard errors = {Z * se:.3f})",
+            got=f"ratio {spread:.3f}",
+            hint="a ratio near 0 means the estimate is (close to) the exact M rather than a simulation; a ratio near "
+            "n means the n futures of a pair are not independent (one chain or one random number reused)",
+        )
+
+
+@pytest.mark.points(1)
+def test_q1_trajectory_end_bias_equal_lengths(student):
+    """trajectory_end_bias(gamma, horizons) with equal lengths gives the notes' numbers (section 1.3), and it depends
+    on the multiset of lengths only: reordering or duplicating the trajectories changes nothing."""
+    for gamma, horizons in ((0.9, [100, 100, 100]), (0.5, [3]), (0.95, [20, 20])):
+        T = horizons[0]
+        want = np.array([gamma * (1 - gamma**T) / ((1 - gamma) * T), gamma**T])  # notes 01, section 1.3
+        got = _end_bias(student, gamma, horizons)
+        if not np.allclose(got, want, rtol=1e-9, atol=1e-15):
+            raise fb.fail(
+                f"trajectory_end_bias(gamma={gamma}, horizons={horizons})",
+                expected=f"({want[0]:.10g}, {want[1]:.10g}): trajectories of equal length, the notes' case",
+                got=f"({got[0]:.10g}, {got[1]:.10g})",
+                hint="with equal lengths the clipped fraction and the redraw bias are the ones lecture notes 01 "
+                "section 1.3 derives; check the swap of the two numbers and the tail Pr(Delta > k) (Delta >= 1)",
+            )
+    gamma, horizons = 0.9, [5, 40, 10]
+    base = _end_bias(student, gamma, horizons)
+    for variant in ([40, 10, 5], [5, 40, 10, 10, 5, 40]):
+        got = _end_bias(student, gamma, variant)
+        if not np.allclose(got, base, rtol=1e-12, atol=1e-15):
+            raise fb.fail(
+                f"trajectory_end_bias(gamma={gamma}, horizons={variant}) against horizons={horizons}",
+                expected="the same pair: the same trajectories in another order, or each one twice, give the same "
+                "law of the pairs",
+                got=f"({got[0]:.10g}, {got[1]:.10g}) against ({base[0]:.10g}, {base[1]:.10g})",
+                hint="both numbers are probabilities over the whole dataset; they cannot depend on the order of the "
+                "trajectories or on how many copies of the dataset there are",
+            )
+
+
+def _end_bias(student, gamma: float, horizons) -> np.ndarray:
+    """The student's pair ``(clipped_fraction, redraw_bias)`` as a float array, or the failure saying what came."""
+    shown = f"trajectory_end_bias(gamma={gamma}, horizons={list(horizons)})"
+    out = student.call("trajectory_end_bias", gamma, horizons, shown=shown)
+    if not isinstance(out, (tuple, list)) or len(out) != 2:
+        raise fb.fail(shown, expected="a pair (clipped_fraction, redraw_bias)", got=fb.type_name(out))
+    if not all(isinstance(v, float) for v in out):
+        raise fb.fail(
+            shown,
+            expected="two Python floats",
+            got=", ".join(fb.type_name(v) for v in out),
+            hint="return float(...) of each number",
+        )
+    got = np.array(out, dtype=float)
+    if not np.all((got >= 0) & (got <= 1)):
+        raise fb.fail(shown, expected="two probabilities in [0, 1]", got=f"({got[0]:.10g}, {got[1]:.10g})")
+    return got

@@ -131,14 +131,210 @@ def occupancy_from_pairs(states, actions, futures, n_states, n_actions):
         "q1",
         "sampling",
         "trajectory_end_bias counts Delta >= T - t as overshooting (the tail one step too long)",
+        edits=(
+            (
+                "trajectory_end_bias",
+                "clipped = gamma * tail_complement(horizons).sum()",
+                "clipped = tail_complement(horizons).sum()",
+            ),
+        ),
+        cause="Pr(Delta > k)",
+    ),
+    M(
+        "q1-end-bias-per-trajectory-mean",
+        "q1",
+        "sampling",
+        "the clipped fraction averages each trajectory's fraction (trajectories weighted equally, not transitions)",
+        edits=(
+            (
+                "trajectory_end_bias",
+                "clipped = gamma * tail_complement(horizons).sum() / ((1.0 - gamma) * horizons.sum())",
+                "clipped = np.mean(gamma * tail_complement(horizons) / ((1.0 - gamma) * horizons))",
+            ),
+        ),
+        cause="a long trajectory holds more anchors",
+    ),
+    M(
+        "q1-end-bias-mean-of-tails",
+        "q1",
+        "sampling",
+        "the redraw bias is the average of each trajectory's gamma^T_i (not the distance of the batch's mixture law)",
+        edits=(
+            (
+                "trajectory_end_bias",
+                "redraw_bias = np.sum(np.maximum(0.0, 1.0 - w) * interval_mass) + gamma ** lengths[-1]",
+                "redraw_bias = np.mean(gamma ** horizons.astype(float))",
+            ),
+        ),
+        cause="not the average of each trajectory's distance",
+    ),
+    M(
+        "q1-end-bias-cancellation",
+        "q1",
+        "sampling",
+        "1 - gamma^T by subtraction: the closed form loses its digits for gamma close to 1",
+        edits=(("trajectory_end_bias", "return -np.expm1(k * log_gamma)", "return 1.0 - gamma**k"),),
+        cause="cancels almost every digit",
+    ),
+    M(
+        "q1-end-bias-by-sampling",
+        "q1",
+        "sampling",
+        "trajectory_end_bias estimated by simulating a million pairs (at a fixed seed) instead of computed exactly",
         {
             "trajectory_end_bias": """
-def trajectory_end_bias(gamma, horizon):
-    clipped = (1.0 - gamma**horizon) / ((1.0 - gamma) * horizon)
-    return float(clipped), float(gamma**horizon)
+def trajectory_end_bias(gamma, horizons):
+    T = np.asarray(horizons, dtype=np.int64)
+    rng = np.random.default_rng(0)
+    n = 1_000_000
+    start = np.concatenate(([0], np.cumsum(T)[:-1]))
+    flat = rng.integers(T.sum(), size=n)
+    i = np.searchsorted(start, flat, side="right") - 1
+    clipped = np.mean(flat - start[i] + rng.geometric(1.0 - gamma, size=n) > T[i])
+    i = rng.integers(T.size, size=n)
+    delta = rng.geometric(1.0 - gamma, size=n)
+    while (delta > T[i]).any():
+        bad = delta > T[i]
+        delta[bad] = rng.geometric(1.0 - gamma, size=int(bad.sum()))
+    k = np.arange(1, T.max() + 1)
+    freq = np.bincount(delta, minlength=T.max() + 1)[1:]
+    geometric = (1.0 - gamma) * gamma ** (k - 1)
+    return float(clipped), float(0.5 * (np.abs(freq / n - geometric).sum() + gamma ** T.max()))
 """
         },
-        cause="Pr(Delta > T - t)",
+        cause="not estimated by sampling",
+    ),
+    M(
+        "q1-offset-inverse-cdf-at-gamma-zero",
+        "q1",
+        "sampling",
+        "offsets by the inverse CDF ceil(log U / log gamma): right for gamma > 0, all zeros at gamma = 0",
+        edits=(
+            (
+                "sample_future_offsets",
+                "return rng.geometric(1.0 - gamma, size=size).astype(np.int64)",
+                'with np.errstate(divide="ignore"):\n'
+                "        return np.ceil(np.log(rng.random(size)) / np.log(gamma)).astype(np.int64)",
+            ),
+        ),
+        cause="with gamma = 0 only the next state counts",
+    ),
+    M(
+        "q1-pairs-one-trajectory",
+        "q1",
+        "sampling",
+        "one trajectory index for the whole batch (rng.integers(n) without size=)",
+        edits=(
+            (
+                "sample_positive_pairs",
+                "trajectory = rng.integers(n_trajectories, size=batch_size)",
+                "trajectory = rng.integers(n_trajectories)",
+            ),
+        ),
+        cause="reusing one trajectory or one anchor for the whole batch",
+    ),
+    M(
+        "q1-pairs-anchor-first-then-reject",
+        "q1",
+        "sampling",
+        "anchor t drawn first, then offsets redrawn until t + Delta <= T (late anchors get only short offsets)",
+        {
+            "sample_positive_pairs": """
+def sample_positive_pairs(dataset, batch_size, gamma, rng):
+    states, actions = trajectory_arrays(dataset)
+    n, T = actions.shape
+    i = rng.integers(n, size=batch_size)
+    t = rng.integers(T, size=batch_size)
+    offsets = sample_future_offsets(gamma, batch_size, rng)
+    while (t + offsets > T).any():
+        bad = t + offsets > T
+        offsets[bad] = sample_future_offsets(gamma, int(bad.sum()), rng)
+    return states[i, t], actions[i, t], states[i, t + offsets]
+"""
+        },
+        cause="drawing t first then rejecting t + Delta > T favours short offsets",
+    ),
+    M(
+        "q1-pairs-global-rng",
+        "q1",
+        "sampling",
+        "the trajectory index drawn from numpy's global RNG instead of the rng argument",
+        edits=(
+            (
+                "sample_positive_pairs",
+                "trajectory = rng.integers(n_trajectories, size=batch_size)",
+                "trajectory = np.random.randint(n_trajectories, size=batch_size)",
+            ),
+        ),
+        cause="from the rng argument, not from np.random",
+    ),
+    M(
+        "q1-occupancy-nan-rows",
+        "q1",
+        "sampling",
+        "occupancy_from_pairs divides every row by its count, also the rows without triples (0 / 0 = NaN)",
+        edits=(
+            (
+                "occupancy_from_pairs",
+                "M_hat = np.divide(table, counts[..., None], out=np.zeros(table.shape), where=counts[..., None] > 0)",
+                'with np.errstate(invalid="ignore"):\n        M_hat = table / counts[..., None]',
+            ),
+        ),
+        cause="rows with no triple stay 0",
+    ),
+    M(
+        "q1-mc-delegates-to-exact",
+        "q1",
+        "sampling",
+        "monte_carlo_occupancy returns gridworlds.exact.discounted_occupancy without simulating",
+        {
+            "monte_carlo_occupancy": """
+def monte_carlo_occupancy(P, pi, gamma, n_samples, rng):
+    from gridworlds import exact
+
+    return exact.discounted_occupancy(P, pi, gamma)
+"""
+        },
+        cause="a graded part must compute this itself",
+    ),
+    M(
+        "q1-mc-exact-by-linear-algebra",
+        "q1",
+        "sampling",
+        "monte_carlo_occupancy computes the exact M by its own linear solve instead of simulating",
+        {
+            "monte_carlo_occupancy": """
+def monte_carlo_occupancy(P, pi, gamma, n_samples, rng):
+    P = np.asarray(P, dtype=np.float64)
+    S, A, _ = P.shape
+    P_pi = np.einsum("sa,sax->sx", pi, P)
+    inverse = np.linalg.inv(np.eye(S) - gamma * P_pi)
+    return (1.0 - gamma) * np.einsum("sax,xy->say", P, inverse)
+"""
+        },
+        cause="not the exact occupancy",
+    ),
+    M(
+        "q1-mc-one-offset-per-pair",
+        "q1",
+        "sampling",
+        "one offset per (s, a) shared by its n_samples chains (the futures of a pair are not independent)",
+        edits=(
+            (
+                "monte_carlo_occupancy",
+                "    remaining = sample_future_offsets(gamma, pair.size, rng)\n",
+                "    remaining = np.repeat(sample_future_offsets(gamma, S * A, rng), n_samples)\n",
+            ),
+        ),
+        cause="are not independent",
+    ),
+    M(
+        "q1-mc-global-rng",
+        "q1",
+        "sampling",
+        "the chain's steps drawn from numpy's global RNG instead of the rng argument",
+        edits=(("monte_carlo_occupancy", "rows + rng.random(rows.size)", "rows + np.random.random(rows.size)"),),
+        cause="not from np.random",
     ),
 ]
 
@@ -179,6 +375,55 @@ def occupancy_from_pairs(states, actions, futures, n_states, n_actions):
     with np.errstate(invalid="ignore", divide="ignore"):
         M_hat = np.where(counts[..., None] > 0, table / counts[..., None], 0.0)
     return M_hat, counts.astype(np.int64)
+"""
+        },
+    ),
+    M(
+        "q1-alt-end-bias-by-enumeration",
+        "q1",
+        "sampling",
+        "trajectory_end_bias by enumerating the offsets 1..max T: sums of powers and half the L1 distance",
+        {
+            "trajectory_end_bias": """
+def trajectory_end_bias(gamma, horizons):
+    T = np.asarray(horizons, dtype=np.int64)
+    longest = int(T.max())
+    powers = gamma ** np.arange(longest + 1)  # powers[j] = gamma^j
+    partial = np.concatenate(([0.0], np.cumsum(powers[:-1])))  # partial[t] = sum_{j < t} gamma^j
+    clipped = gamma * partial[T].sum() / T.sum()  # sum_{j=1}^{T} gamma^j = gamma * partial[T]
+    fits = np.arange(1, longest + 1)[None, :] <= T[:, None]  # (n, max T)
+    batch = (fits * powers[None, :longest] / partial[T][:, None]).mean(axis=0)
+    geometric = (1.0 - gamma) * powers[:longest]
+    return float(clipped), float(0.5 * np.abs(batch - geometric).sum() + 0.5 * powers[longest])
+"""
+        },
+    ),
+    M(
+        "q1-alt-mc-inverse-cdf",
+        "q1",
+        "sampling",
+        "monte_carlo_occupancy with inverse-CDF offsets and next states by comparing a uniform with each row's CDF",
+        {
+            "monte_carlo_occupancy": """
+def monte_carlo_occupancy(P, pi, gamma, n_samples, rng):
+    P = np.asarray(P, dtype=np.float64)
+    S, A, _ = P.shape
+    pair = np.repeat(np.arange(S * A), n_samples)
+    u = 1.0 - rng.random(pair.size)  # in (0, 1]
+    if gamma > 0.0:
+        remaining = 1 + np.floor(np.log(u) / np.log(gamma)).astype(np.int64)
+    else:
+        remaining = np.ones(pair.size, dtype=np.int64)
+    cdf_first = np.cumsum(P.reshape(S * A, S), axis=1)
+    cdf_later = np.cumsum(np.einsum("sa,sax->sx", pi, P), axis=1)
+    current = np.minimum((rng.random(pair.size)[:, None] > cdf_first[pair]).sum(1), S - 1)
+    remaining -= 1
+    while (remaining > 0).any():
+        live = np.flatnonzero(remaining > 0)
+        u = rng.random(live.size)[:, None]
+        current[live] = np.minimum((u > cdf_later[current[live]]).sum(1), S - 1)
+        remaining[live] -= 1
+    return np.bincount(pair * S + current, minlength=S * A * S).reshape(S, A, S) / n_samples
 """
         },
     ),
