@@ -36,6 +36,7 @@ import functools
 import json
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -167,8 +168,12 @@ DRIVER = r"""
 import json, os, sys, time
 sys.path.insert(0, os.getcwd())
 plan = json.load(open(sys.argv[1]))
-import fcntl
+import ctypes, fcntl, signal
 import pytest
+
+# The driver and each of its children end with their parent (an interrupted meta run leaves nothing grading).
+_prctl = ctypes.CDLL(None, use_errno=True).prctl
+_prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
 
 # Warm up once: pytest, its plugins, the autograder plugin, numpy, torch and every graded test module.
 with open(os.devnull, "w") as null:
@@ -206,9 +211,15 @@ while pending or running:
         if pid == 0:
             break
         job, started = running.pop(pid)
+        status = -9 if job.get("killed") else status
         with open(job["done"] + ".tmp", "w") as f:
-            json.dump({"returncode": os.waitstatus_to_exitcode(status), "seconds": time.time() - started}, f)
+            code = status if status == -9 else os.waitstatus_to_exitcode(status)
+            json.dump({"returncode": code, "seconds": time.time() - started}, f)
         os.replace(job["done"] + ".tmp", job["done"])
+    for pid, (job, started) in running.items():  # a grading past its own time limit ends (its workers with it)
+        if time.time() - started > job["timeout"] and not job.get("killed"):
+            job["killed"] = True
+            os.kill(pid, 9)
     fd = free_lane() if pending else None
     if fd is None:
         time.sleep(0.05)
@@ -220,6 +231,7 @@ while pending or running:
     if pid == 0:  # the child: one complete pytest session for one submission, then exit
         code = 1
         try:
+            _prctl(1, signal.SIGKILL)
             log = os.open(job["log"], os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
             os.dup2(log, 1), os.dup2(log, 2)
             os.environ.update(job["env"])
@@ -253,6 +265,16 @@ def _new_slot(g: Grading) -> _Slot:
 
 
 def _run_driver(gradings: list[Grading], slots: list[_Slot]) -> None:
+    try:
+        _drive(gradings, slots)
+    except BaseException as err:
+        for s in slots:
+            if not s.done.is_set():
+                s.error = f"the grading driver failed: {err!r}"
+                s.done.set()
+
+
+def _drive(gradings: list[Grading], slots: list[_Slot]) -> None:
     plan = {
         "warm_impl": submission_path("solutions"),
         "lanes": [str(p) for p in _lane_files()],
@@ -263,6 +285,7 @@ def _run_driver(gradings: list[Grading], slots: list[_Slot]) -> None:
                 "env": dict(g.env),
                 "log": str(s.directory / "log.txt"),
                 "done": str(s.directory / "done.json"),
+                "timeout": g.timeout,
             }
             for g, s in zip(gradings, slots, strict=True)
         ],
@@ -271,7 +294,6 @@ def _run_driver(gradings: list[Grading], slots: list[_Slot]) -> None:
     plan_path.write_text(json.dumps(plan))
     env = dict(os.environ, **ENV)
     env.pop("CRL_GRADER_CONFINE", None)
-    timeout = sum(g.timeout for g in gradings)
     proc = subprocess.Popen(
         [sys.executable, "-c", DRIVER, str(plan_path)],
         cwd=pristine_grader(),
@@ -281,7 +303,6 @@ def _run_driver(gradings: list[Grading], slots: list[_Slot]) -> None:
         text=True,
     )
     waiting = list(slots)
-    deadline = time.monotonic() + timeout
     while waiting:
         for s in [s for s in waiting if (s.directory / "done.json").exists()]:
             s.done.set()
@@ -292,13 +313,28 @@ def _run_driver(gradings: list[Grading], slots: list[_Slot]) -> None:
                 s.error = f"the grading driver ended (status {proc.returncode}) before this grading:\n{out[-3000:]}"
                 s.done.set()
             return
-        if time.monotonic() > deadline:
-            proc.kill()
         time.sleep(0.05)
     proc.wait()
 
 
+def _end_with_us() -> None:
+    """In a fresh grading's process: end when the meta run ends."""
+    from crl_autograder import confine
+
+    with contextlib.suppress(OSError):
+        confine.prctl(confine.PR_SET_PDEATHSIG, signal.SIGKILL)
+
+
 def _run_fresh(g: Grading, s: _Slot) -> None:
+    try:
+        _run_fresh_process(g, s)
+    except BaseException as err:
+        s.error = f"the fresh grading failed to run: {err!r}"
+    finally:
+        s.done.set()
+
+
+def _run_fresh_process(g: Grading, s: _Slot) -> None:
     cmd = [sys.executable, "-m", "pytest", *g.args(str(s.directory / "results.json"))]
     env = dict(os.environ, **ENV)
     env.pop("CRL_GRADER_CONFINE", None)
@@ -307,14 +343,19 @@ def _run_fresh(g: Grading, s: _Slot) -> None:
         started = time.time()
         try:
             proc = subprocess.run(
-                cmd, cwd=pristine_grader(), capture_output=True, text=True, timeout=g.timeout, env=env
+                cmd,
+                cwd=pristine_grader(),
+                capture_output=True,
+                text=True,
+                timeout=g.timeout,
+                env=env,
+                preexec_fn=_end_with_us,
             )
             code, out = proc.returncode, proc.stdout + proc.stderr
         except subprocess.TimeoutExpired as err:
             code, out = -9, f"timed out after {g.timeout} s: {err}"
     (s.directory / "log.txt").write_text(out)
     (s.directory / "done.json").write_text(json.dumps({"returncode": code, "seconds": time.time() - started}))
-    s.done.set()
 
 
 def prefetch(gradings: list[Grading]) -> None:
@@ -335,8 +376,7 @@ def graded(g: Grading) -> dict:
     """The results of grading ``g`` (prefetched, or graded now)."""
     prefetch([g])
     slot = _SLOTS[g]
-    if not slot.done.wait(g.timeout + 600):
-        raise TimeoutError(f"grading {g} did not finish")
+    slot.done.wait()  # each grading has its own time limit (the driver's, or subprocess.run's)
     if slot.error:
         raise RuntimeError(slot.error)
     return _read(slot)

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 from meta_catalogue import SOLUTIONS
-from meta_harness import REPO, RUN_DIR, Grading, graded, run
+from meta_harness import REPO, RUN_DIR, Grading, graded, run, submission_path
 
 from crl_autograder import QUESTION_POINTS
 
@@ -222,12 +222,18 @@ HINT_LEVELS = ("contract", "guided", "full")
 
 @functools.cache
 def stubs_at(level: str) -> str:
-    """The generated stubs of hint level ``level``, written once per run."""
+    """The generated stubs of hint level ``level``, written once per run; ``assignment/`` itself where it holds exactly
+    these files (the default level: then this is the grading ``test_meta_stubs_score_zero_and_the_run_completes``
+    reads, graded once)."""
     from instructor import generate_assignment
 
+    files = generate_assignment.generate(level)
+    shipped = Path(submission_path("assignment"))
+    if all((shipped / name).is_file() and (shipped / name).read_text() == text for name, text in files.items()):
+        return str(shipped)
     sub = RUN_DIR / "submissions" / f"stubs-{level}"
     sub.mkdir(parents=True)
-    for name, content in generate_assignment.generate(level).items():
+    for name, content in files.items():
         (sub / name).write_text(content)
     return str(sub)
 
