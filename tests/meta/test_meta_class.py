@@ -1,0 +1,36 @@
+"""Meta-test: the class rehearsal (``benchmarks/class_rehearsal.py``) in small: 30 submissions graded on Q2 and Q6 by
+``crl-grade``, killed with SIGKILL halfway and resumed. Every score is the expected one, the rerun skips exactly what
+was finished and grades the rest once, nothing is left running or written outside the rehearsal's folder.
+
+The full class (300 submissions, every question) is the benchmark itself; its figures are in ``tests/GRADER_NOTES.md``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+from meta_harness import REPO
+
+pytestmark = pytest.mark.meta
+
+
+def test_meta_class_rehearsal_small(tmp_path):
+    out = tmp_path / "rehearsal"
+    cmd = [sys.executable, os.path.join(REPO, "benchmarks", "class_rehearsal.py"), "--size", "30", "--jobs", "2"]
+    cmd += ["--questions", "q2", "q6", "--out", str(out), "--keep"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900, env=dict(os.environ, OMP_NUM_THREADS="1"))
+    assert (out / "report.json").exists(), proc.stdout[-2000:] + proc.stderr[-3000:]
+    report = json.loads((out / "report.json").read_text())
+    assert report["mismatches"] == [], report["mismatches"]
+    kill = report["kill"]
+    assert kill["killed"] and 0 < kill["complete_at_kill"] < 30, kill
+    assert kill["rerun_said"].startswith(f"{kill['complete_at_kill']} of 30 already graded"), kill
+    assert kill["regraded_after_kill"] == [] and kill["complete_after_rerun"] == 30, kill
+    assert kill["left_running_after_kill"] == [] and report["left_running"] == [], report
+    assert report["written_outside"] == [] and not report["work_dir_left"], report
+    assert not report["class_changed"] and not report["course_changed"], report
+    assert report["ok"] and proc.returncode == 0, proc.stdout[-3000:]
