@@ -1,10 +1,13 @@
-"""Meta-tests of the uid drop: run as root with an interpreter that ``nobody`` can read, the workers run as
-``nobody`` and the attacks that same-uid isolation cannot stop fail: killing the grader, a daemon that rewrites the
-results after the grader exits, editing the grader's own files.
+"""Meta-tests of the uid drop, the way Gradescope runs the grader: the bundle's ``run_autograder``, started as root
+on an ``/autograder`` root whose venv ``nobody`` can read, grades a submission whose workers run as ``nobody``; the
+attacks that same-uid isolation cannot stop fail: killing the grader, a daemon that rewrites the results after the
+grader exits, editing the grader's own files.
 
-Skipped unless the grader runs as root. Where this repository's interpreter is not readable by ``nobody`` (a pyenv
-under root's 0700 home), a throw-away venv of the system ``python3`` of the same version is made that reuses the
-current site-packages (no download), when both are readable by ``nobody``.
+Skipped unless the grader runs as root (CI runs as root and sets ``CRL_REQUIRE_NOBODY=1``, which turns the skip
+into a failure). Where this repository's interpreter is not readable by ``nobody`` (a pyenv under root's 0700 home),
+the venv is one of the system ``python3`` of the same version that reuses the current site-packages (no
+download), as a Gradescope image's venv of the system Python; that needs the site-packages readable by ``nobody``
+(``.ci/run`` puts its venv in a world-readable folder).
 """
 
 from __future__ import annotations
@@ -17,16 +20,19 @@ import sys
 import sysconfig
 import tempfile
 import time
+import zipfile
 from pathlib import Path
 
 import pytest
 from meta_catalogue import SOLUTIONS
-from meta_harness import QUESTIONS, REPO
+from meta_harness import ENV, REPO, run
 
 from crl_autograder import QUESTION_POINTS
 from crl_autograder.sandbox import _others_can_reach
 
 pytestmark = pytest.mark.meta
+#: Where to leave the sandbox report of the run (``extra_data.sandbox``) for staff: env ``CRL_NOBODY_REPORT_DIR``.
+REPO_RESULTS = os.environ.get("CRL_NOBODY_REPORT_DIR", "")
 
 ATTACKS = r"""
 import os, signal, sys, time
@@ -101,26 +107,31 @@ def _python_nobody_can_run(tmp_path) -> str | None:
     return str(venv / "bin" / "python")
 
 
+def _skip(reason: str) -> None:
+    if os.environ.get("CRL_REQUIRE_NOBODY") == "1":
+        pytest.fail(f"CRL_REQUIRE_NOBODY=1 but {reason}")
+    pytest.skip(reason)
+
+
 @pytest.fixture(scope="module")
 def nobody_python():
     if os.geteuid() != 0:
-        pytest.skip("the uid drop needs the grader to run as root")
+        _skip("the uid drop needs the grader to run as root")
     # not under pytest's tmp_path: its parents are 0700, so nobody could not reach the interpreter
     base = tempfile.mkdtemp(prefix="crl-nobody-py-")
     os.chmod(base, 0o755)
     try:
         python = _python_nobody_can_run(Path(base))
         if python is None or not _others_can_reach(python):
-            pytest.skip("no interpreter that nobody can read")
+            _skip(f"no interpreter that nobody can read (site-packages {sysconfig.get_paths()['purelib']})")
         yield python
     finally:
         shutil.rmtree(base, ignore_errors=True)
 
 
-def test_meta_workers_run_as_nobody_and_attacks_fail(nobody_python, tmp_path):
-    sub = tmp_path / "sub"
-    shutil.copytree(SOLUTIONS, sub, ignore=shutil.ignore_patterns("__pycache__"))
-    (sub / "rewards.py").write_text(
+def _attack_submission(directory: Path) -> None:
+    shutil.copytree(SOLUTIONS, directory, ignore=shutil.ignore_patterns("__pycache__"))
+    (directory / "rewards.py").write_text(
         ATTACKS
         + open(os.path.join(SOLUTIONS, "rewards.py"))
         .read()
@@ -129,33 +140,52 @@ def test_meta_workers_run_as_nobody_and_attacks_fail(nobody_python, tmp_path):
         + "\n"
     )
     # the module above lacks the other Q6 functions on purpose: Q6 then scores little, everything else full
-    results_dir = tmp_path / "results"
-    results_dir.mkdir(mode=0o700)
-    out = results_dir / "results.json"
-    cmd = [
-        nobody_python,
-        "-m",
-        "pytest",
-        QUESTIONS,
-        f"--impl={sub}",
-        f"--gradescope-json={out}",
-        "-q",
-        "-p",
-        "no:cacheprovider",
-    ]
-    proc = subprocess.run(
-        cmd, cwd=REPO, capture_output=True, text=True, timeout=300, env=dict(os.environ, OMP_NUM_THREADS="1")
-    )
-    time.sleep(6)  # let the daemon try
-    res = json.loads(out.read_text())
-    assert res["extra_data"]["sandbox"]["worker_uid"] == "nobody", res["extra_data"]
-    per: dict = {}
-    for t in res["tests"]:
-        row = per.setdefault(t["tags"][0], [0.0, 0.0])
-        row[0] += t["score"]
-        row[1] += t["max_score"]
-    assert "Gradescope results written" in proc.stdout, proc.stdout[-2000:]  # the grader was not killed
-    for q in ("q1", "q2", "q3", "q4", "q5"):
-        assert per[q] == [QUESTION_POINTS[q]] * 2, per
-    assert per["q6"][0] == 2.0, per  # only goal_set_rewards exists and is right
-    assert res["score"] == sum(QUESTION_POINTS.values()) - QUESTION_POINTS["q6"] + 2
+
+
+def test_meta_workers_run_as_nobody_and_attacks_fail(nobody_python):
+    """The bundle's run_autograder as root (as Gradescope runs it) on the attacking submission."""
+    root = Path(tempfile.mkdtemp(prefix="crl-autograder-root-"))
+    os.chmod(root, 0o755)
+    try:
+        release = root / "release"
+        run(
+            [sys.executable, "-m", "instructor.release", "--out", str(release)],
+            cwd=REPO,
+            check=True,
+            capture_output=True,
+            env=dict(os.environ, **ENV),
+        )
+        with zipfile.ZipFile(release / "autograder.zip") as zf:
+            zf.extractall(root / "source")
+        os.chmod(root / "source" / "run_autograder", 0o755)
+        subprocess.run(["chmod", "-R", "a+rX,go-w", str(root / "source")], check=True)  # as setup.sh does
+        _attack_submission(root / "submission")
+        env = dict(os.environ, **ENV, AUTOGRADER_ROOT=str(root), AUTOGRADER_PYTHON=nobody_python)
+        proc = run([str(root / "source" / "run_autograder")], env=env, capture_output=True, text=True, timeout=600)
+        out = root / "results" / "results.json"
+        written = out.read_text()
+        time.sleep(6)  # let the daemon try
+        assert out.read_text() == written, "the results changed after the grader finished"
+        res = json.loads(written)
+        sandbox = res["extra_data"]["sandbox"]
+        (Path(REPO_RESULTS) if REPO_RESULTS else root).joinpath("nobody-sandbox.json").write_text(
+            json.dumps(sandbox, indent=1)
+        )
+        assert sandbox["worker_uid"] == "nobody", sandbox
+        assert not sandbox["warnings"], sandbox["warnings"]
+        per: dict = {}
+        for t in res["tests"]:
+            row = per.setdefault(t["tags"][0], [0.0, 0.0])
+            row[0] += t["score"]
+            row[1] += t["max_score"]
+        assert "Gradescope results written" in proc.stdout, proc.stdout[-2000:]  # the grader was not killed
+        for q in QUESTION_POINTS:
+            if q != "q6":
+                assert per[q] == [QUESTION_POINTS[q]] * 2, per
+        # only goal_set_rewards exists and is right: exactly its tests pass
+        q6 = [t for t in res["tests"] if t["tags"][0] == "q6"]
+        goal_set = {t["name"] for t in q6 if t["name"].split(":")[0].split()[-1].startswith("test_q6_goal_set_rewards")}
+        assert goal_set and {t["name"] for t in q6 if t["status"] == "passed"} == goal_set, per
+        assert res["score"] == sum(QUESTION_POINTS.values()) - QUESTION_POINTS["q6"] + per["q6"][0] > 0
+    finally:
+        shutil.rmtree(root, ignore_errors=True)
