@@ -11,7 +11,7 @@ r"""The interactive explorer: one self-contained HTML page of a ``crl-compare`` 
 * the metrics and the configuration of the run.
 
 Everything exact (greedy actions, reach probabilities, the target policy's ratio) is computed here in Python with
-``crl_autograder.truth`` and ``gridworlds.exact`` and embedded, so the JavaScript only displays numbers; the browser
+``gridworlds.exact`` and embedded, so the JavaScript only displays numbers; the browser
 tests compare what it shows with these tables.
 
 For a temporal-difference run (Q7, ``crl-compare --method td``) ``tables.npz`` also holds ``target_policy``
@@ -37,7 +37,6 @@ from typing import Any
 import numpy as np
 
 import gridworlds
-from crl_autograder import truth
 from gridworlds import exact
 
 ASSETS = Path(__file__).with_name("explorer_assets")
@@ -124,23 +123,9 @@ def grid_layout(tables: dict[str, np.ndarray], metrics: dict[str, Any]) -> tuple
 
 
 # -- the exact side ---------------------------------------------------------------------------------------------------
-def target_log_ratio(P: np.ndarray, target_policy: np.ndarray, q: np.ndarray, gamma: float) -> np.ndarray:
-    """``log(M^{target_g}[s, a, g] / q[g])``, shape ``(S, A, G)``.
-
-    ``M^{pi_g}[s, a, g] = (1 - gamma) P[s, a, g] + gamma sum_x P[s, a, x] V[x, g]`` with ``V = goal_values`` of the
-    goal-conditioned target policy: the first step is ``a``, then ``pi_g`` acts. ``-inf`` where the occupancy is 0
-    (also when ``q[g]`` is 0 there: 0 / 0 is shown as unreachable), ``+inf`` where only ``q[g]`` is 0.
-    """
-    V = exact.goal_values(P, target_policy, gamma)  # (S, G)
-    M_target = np.maximum((1.0 - gamma) * P + gamma * np.einsum("sax,xg->sag", P, V), 0.0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        out = np.log(M_target) - np.log(q)[None, None, :]
-    return np.where(M_target > 0, out, -np.inf)
-
-
 def _policy_view(P: np.ndarray, values: np.ndarray, horizon: int) -> dict[str, np.ndarray]:
     """Greedy actions ``(S, G)`` of a value table ``(S, A, G)`` and the exact probability they reach each goal."""
-    greedy = truth.greedy_actions(values)
+    greedy = exact.greedy_actions(values)
     return {"greedy": greedy, "reach": exact.reach_probability(P, greedy, horizon)}
 
 
@@ -175,7 +160,7 @@ def tables_to_show(tables: dict[str, np.ndarray]) -> tuple[list[dict], list[dict
     if "mc_logits" in tables:
         mc_note = "the Monte Carlo critic's logits on the same data"
         learned.append({"key": "mc", "label": "MC critic", "table": tables["mc_logits"], "note": mc_note})
-    log_target = target_log_ratio(P, tables["target_policy"], tables["goal_distribution"], gamma)
+    log_target = exact.target_log_ratio(P, tables["target_policy"], tables["goal_distribution"], gamma)
     target_note = "log(M^target_g / q): the target policy's ratio, what a TD critic estimates"
     refs = [{"key": "target", "label": "target policy", "table": log_target, "note": target_note}]
     if "mc_log_ratio" in tables:

@@ -1,40 +1,72 @@
-r"""Exact tabular quantities: the ground truth every learned thing in this package is checked against.
+r"""Exact tabular quantities: the one ground truth every learned thing in this package is checked against.
+
+Everything exact lives here and nowhere else: the occupancy and its marginal, the density ratio and its log, the
+Bayes-optimal classifier, the exact expected loss, goal-conditioned values and their goal column ``goal_q``, greedy
+actions, optimal control, reach probabilities, and the target side of the TD comparison (Q7). ``crl-compare``, the
+explorer, the figures, the benchmarks and the graded tests all import it; it imports nothing of this package but
+numpy and scipy (``gridworlds`` is the bottom layer). Delegating a graded part to it earns nothing: the grader refuses
+such calls from a student's file.
 
 Conventions (CONVENTIONS.md): ``P[s, a, x]`` is ``(S, A, S)``; a policy ``pi[s, a]`` is ``(S, A)``; a
 goal-conditioned policy table is ``(S, G, A)`` with goals being states (``G = S``); ``gamma`` is in ``[0, 1)``.
 
-Occupancy with the *next* state (lecture Eq. 5, corrected)::
+Definitions (lecture Eqs. 5, 7, 9 and 10, corrected)::
 
-    M[s, a, x] = (1 - gamma) * sum_{t >= 0} gamma^t Pr(s_{t+1} = x | s_0 = s, a_0 = a, pi)
+    M[s, a, x]  = (1 - gamma) sum_{t >= 0} gamma^t Pr(s_{t+1} = x | s_0 = s, a_0 = a, pi)        (S, A, S)
+    m[g]        = sum_{s, a} p_sa[s, a] M[s, a, g]                                                 (S,)
+    R           = M / m,   C* = M / (M + m) = R / (1 + R),   logit C* = log R                      (S, A, S)
+    loss(f)     = sum p_sa M softplus(-f) + sum p_sa m softplus(f)     (minus Eq. 9)
+    goal_q      = M^{pi_g}[s, a, g] = (1 - gamma) P[s, a, g] + gamma sum_x P[s, a, x] V^{pi_g}[x, g]   (S, A, G)
 
-Conditioning on the first step, ``s_1 ~ P[s, a]`` and afterwards the chain ``P_pi`` runs, so
+**The 0/0 rule** (one rule for every ratio here: ``ratio``, ``log_ratio``, ``bayes_classifier``,
+``target_log_ratio``): a numerator of 0 means "never", whatever the denominator. So where ``M = 0``: ``R = 0``,
+``log R = -inf`` and ``C* = 0``, also when the denominator is 0 too (a goal no data reaches); where ``M > 0`` and the
+denominator is 0 (only possible for an ``(s, a)`` the data never visits): ``R = +inf``, ``log R = +inf``,
+``C* = 1``. No function here returns NaN. ``expected_loss`` gives entries of zero mass no weight, so these infinities
+cost nothing.
 
-    M = (1 - gamma) * P @ sum_k (gamma P_pi)^k = (1 - gamma) * P @ (I - gamma P_pi)^{-1}.
+**Tolerances**, the only place their numbers are written (CONVENTIONS.md explains the tie rule):
 
-``I - gamma P_pi`` is well conditioned: ``P_pi`` is row-stochastic, so in the infinity norm
-``||I - gamma P_pi|| <= 1 + gamma`` and ``||(I - gamma P_pi)^{-1}|| <= 1 / (1 - gamma)``; its condition number is at
-most ``(1 + gamma) / (1 - gamma)`` (19 at ``gamma = 0.9``, 199 at 0.99). A direct LU solve loses at most about
-``log10`` of that many digits, so no iterative refinement is needed for any ``gamma`` a course uses.
+* ``TIE_TOLERANCE`` (exact tables): actions within this absolute distance of the best value count as tied and the
+  lowest index wins (``greedy_actions``). It absorbs the rounding of a linear solve (about 1e-15 on values of order 1,
+  1e-13 on a ``log R`` of a few tens) and lies far below any real difference in the course's gridworlds.
+* ``RATIO_TIE_TOLERANCE`` (exact ratios ``R``, whose equal entries can differ by the rounding of a division): the
+  tolerance ``scaffolding.loops.exact_ratio_iteration`` passes to the student's ``greedy_policy``.
+* ``LEARNED_TIE_TOLERANCE`` (learned logits): exact ties only; a learned table has no rounding-level near-ties.
+* ``IMPROVEMENT_TOLERANCE``: policy iteration switches an action only when it improves a Q value by more than this.
+* ``SUM_TOLERANCE``: "sums to one" for transition rows, policies and distributions.
 
-This module holds no density ratio and no Bayes-optimal classifier: those are question 2's to build.
+The linear algebra: conditioning on the first step, ``s_1 ~ P[s, a]`` and afterwards the chain ``P_pi`` runs, so
+``M = (1 - gamma) P (I - gamma P_pi)^{-1}``. ``I - gamma P_pi`` is well conditioned: ``P_pi`` is row-stochastic, so in
+the infinity norm ``||I - gamma P_pi|| <= 1 + gamma`` and ``||(I - gamma P_pi)^{-1}|| <= 1 / (1 - gamma)``; its
+condition number is at most ``(1 + gamma) / (1 - gamma)`` (19 at ``gamma = 0.9``, 199 at 0.99). A direct LU solve
+loses at most about ``log10`` of that many digits, so no iterative refinement is needed for any ``gamma`` a course uses.
+
+Two ways to use it: the functions, or ``ExactTruth``, which computes ``M`` and everything derived from it once per
+``(P, pi, gamma, p_sa)`` and caches it.
 """
 
 from __future__ import annotations
 
+import dataclasses
+from functools import cached_property
 from typing import Any
 
 import numpy as np
 import scipy.linalg
 import scipy.sparse
 
-#: Tolerance on "sums to one" for transition rows, policies and distributions.
+#: "Sums to one" for transition rows, policies and distributions.
 SUM_TOLERANCE = 1e-8
 #: Policy iteration stops when no action improves any Q value by more than this.
 IMPROVEMENT_TOLERANCE = 1e-12
-#: The course's one tie tolerance (absolute): actions whose value is within this of the best count as tied and the
-#: lowest index wins (``greedy_actions``; re-exported as ``crl_autograder.truth.TIE_TOLERANCE``).
+#: Tie tolerance on exact tables (absolute): within it of the best value the lowest action index wins.
 TIE_TOLERANCE = 1e-10
-# Goals solved together in a batched dense solve; bounds memory at GOAL_CHUNK * S * S floats.
+#: Tie tolerance on exact ratios R (absolute), as passed to a student's greedy_policy by exact_ratio_iteration.
+RATIO_TIE_TOLERANCE = 1e-9
+#: Tie tolerance on learned logits: exact ties only.
+LEARNED_TIE_TOLERANCE = 0.0
+# Goals solved together in one batched dense solve; bounds memory at _GOAL_CHUNK_FLOATS floats.
 _GOAL_CHUNK_FLOATS = 2**24
 
 
@@ -166,6 +198,74 @@ def marginal(M: np.ndarray, p_sa: np.ndarray) -> np.ndarray:
     return np.einsum("sa,sax->x", p_sa, M)
 
 
+# -- ratios: one 0/0 rule ---------------------------------------------------------------------------------------------
+def _ratio_of(numerator: np.ndarray, denominator: np.ndarray) -> np.ndarray:
+    """``numerator / denominator`` under the module's 0/0 rule: 0 where the numerator is 0, ``inf`` where only the
+    denominator is. Shapes broadcast."""
+    numerator, denominator = np.broadcast_arrays(np.asarray(numerator, dtype=np.float64), denominator)
+    out = np.divide(numerator, denominator, out=np.zeros(numerator.shape), where=denominator > 0)
+    out[(numerator > 0) & (denominator == 0)] = np.inf
+    return out
+
+
+def _log_ratio_of(numerator: np.ndarray, denominator: np.ndarray) -> np.ndarray:
+    """``log(numerator / denominator)`` under the 0/0 rule: ``-inf`` where the numerator is 0 (whatever the
+    denominator), ``+inf`` where only the denominator is. Computed as ``log(numerator) - log(denominator)``."""
+    numerator = np.asarray(numerator, dtype=np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = np.log(numerator) - np.log(denominator)
+    out[numerator == 0] = -np.inf
+    return out
+
+
+def ratio(M: np.ndarray, p_sa: np.ndarray) -> np.ndarray:
+    """``R = M / m`` ``(S, A, S)`` (0/0 rule: 0 where ``M = 0``, ``inf`` where ``M > 0 = m``)."""
+    return _ratio_of(M, marginal(M, p_sa)[None, None, :])
+
+
+def log_ratio(M: np.ndarray, p_sa: np.ndarray) -> np.ndarray:
+    """``log R`` ``(S, A, S)``: ``-inf`` where ``M = 0``, ``+inf`` where ``M > 0 = m`` (never NaN)."""
+    return _log_ratio_of(M, marginal(M, p_sa)[None, None, :])
+
+
+def bayes_classifier(M: np.ndarray, p_sa: np.ndarray) -> np.ndarray:
+    """``C* = M / (M + m)`` ``(S, A, S)`` in ``[0, 1]``; 0 where ``M = 0`` (0/0 rule). Its logit is ``log R``."""
+    m = marginal(M, p_sa)[None, None, :]
+    return _ratio_of(M, np.asarray(M) + m)
+
+
+def loss_weights(M: np.ndarray, p_sa: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(positives, negatives)``, each ``(S, A, S)``: the classes' masses ``p_sa M`` and ``p_sa m``.
+
+    The negatives' mass ``p_sa[s, a] m[g]`` is also the weight ``crl-compare`` correlates logits under.
+    """
+    m = marginal(M, p_sa)
+    p_sa = np.asarray(p_sa, dtype=np.float64)
+    return p_sa[:, :, None] * np.asarray(M), p_sa[:, :, None] * m[None, None, :]
+
+
+def expected_loss(logits: np.ndarray, M: np.ndarray, p_sa: np.ndarray) -> float:
+    """Exact expected binary cross-entropy of a logit table ``(S, A, S)`` (``2 log 2`` for logits 0).
+
+    Entries of zero mass contribute nothing even where the logit is infinite; a NaN logit is an error.
+    """
+    logits = np.asarray(logits, dtype=np.float64)
+    if logits.shape != np.shape(M):
+        raise ValueError(f"logits must have shape (S, A, S) = {np.shape(M)} like M, got {logits.shape}")
+    if np.isnan(logits).any():
+        raise ValueError(f"logits must not be NaN, got NaN at index {tuple(np.argwhere(np.isnan(logits))[0])}")
+    positive, negative = loss_weights(M, p_sa)
+    pos, neg = positive > 0, negative > 0
+    return float(
+        np.sum(positive[pos] * np.logaddexp(0.0, -logits[pos])) + np.sum(negative[neg] * np.logaddexp(0.0, logits[neg]))
+    )
+
+
+def excess_loss(logits: np.ndarray, M: np.ndarray, p_sa: np.ndarray) -> float:
+    """``loss(logits) / loss(log R) - 1``: 0 for the Bayes-optimal critic, positive for any other table."""
+    return expected_loss(logits, M, p_sa) / expected_loss(log_ratio(M, p_sa), M, p_sa) - 1.0
+
+
 # -- goal-conditioned evaluation and control --------------------------------------------------------------------------
 def _goal_policy_table(policy: Any, S: int, A: int) -> np.ndarray:
     """An ``(S, G, A)`` probability table from either such a table or an ``(S, G)`` table of actions."""
@@ -212,16 +312,39 @@ def goal_values(P: np.ndarray, policy: np.ndarray, gamma: float) -> np.ndarray:
 
 
 def _q_from_values(P: np.ndarray, P_rows: scipy.sparse.csr_matrix, V: np.ndarray, gamma: float) -> np.ndarray:
-    """``Q[s, a, g] = (1 - gamma) P[s, a, g] + gamma sum_x P[s, a, x] V[x, g]``, shape ``(S, A, G)``."""
+    """The goal column's Bellman backup, written once: ``Q[s, a, g] = (1 - gamma) P[s, a, g] + gamma sum_x P[s, a, x]
+    V[x, g]``, shape ``(S, A, G)`` (``P_rows``: ``P`` as a sparse ``(S * A, S)`` matrix)."""
     S, A, _ = P.shape
     return (1.0 - gamma) * P + gamma * np.asarray(P_rows @ V).reshape(S, A, S)
 
 
-def greedy_actions(Q: np.ndarray, tolerance: float = TIE_TOLERANCE) -> np.ndarray:
-    """The course's one tie rule: ``(S, G)`` int64 argmax over axis 1 of ``(S, A, G)``, taking the lowest action
-    index among those within ``tolerance`` of the best (``crl_autograder.truth.greedy_actions`` checks the input)."""
-    best = Q.max(axis=1, keepdims=True)
-    return np.argmax(Q >= best - tolerance, axis=1).astype(np.int64)
+def goal_q(P: np.ndarray, policy: np.ndarray, gamma: float) -> np.ndarray:
+    """The goal column ``M^{pi_g}[s, a, g]`` ``(S, A, G)``: goal ``g``'s entry of the occupancy of ``pi_g``.
+
+    ``policy`` is an ``(S, G, A)`` probability table or an ``(S, G)`` action table (as ``goal_values``); the first
+    action is ``a``, then ``pi_g = policy[:, g]`` acts. It is also the Q function of ``pi_g`` for the reward
+    ``r_g(s, a) = (1 - gamma) P[s, a, g]`` (lecture Eq. 4). Clipped at 0 like ``discounted_occupancy``.
+    """
+    P = check_transitions(P)
+    gamma = check_gamma(gamma)
+    Q = _q_from_values(P, _sparse_rows(P), goal_values(P, policy, gamma), gamma)
+    return np.maximum(Q, 0.0, out=Q)
+
+
+def greedy_actions(values: np.ndarray, tolerance: float = TIE_TOLERANCE) -> np.ndarray:
+    """The course's one tie rule: ``argmax_a values[s, a, g]`` as an ``(S, G)`` int64 table, taking the lowest action
+    index among those within ``tolerance`` of the best.
+
+    ``values`` is ``(S, A, G)``: logits, ``log R``, ``R``, ``M`` or ``Q``; ``-inf`` entries are allowed (a row of
+    ``-inf`` picks action 0), NaN is an error.
+    """
+    values = np.asarray(values, dtype=np.float64)
+    if values.ndim != 3:
+        raise ValueError(f"values must have shape (S, A, G), got shape {values.shape}")
+    if np.isnan(values).any():
+        raise ValueError(f"values must not be NaN, got NaN at index {tuple(np.argwhere(np.isnan(values))[0])}")
+    best = values.max(axis=1, keepdims=True)
+    return np.argmax(values >= best - tolerance, axis=1).astype(np.int64)
 
 
 def optimal_goal_q(P: np.ndarray, gamma: float, max_iterations: int = 1000) -> np.ndarray:
@@ -291,3 +414,101 @@ def reach_probability(P: np.ndarray, policy: np.ndarray, horizon: int) -> np.nda
             h = arrive + np.einsum("gsx,gx->gs", P_pi, h)
         H[:, goals] = h.T
     return H
+
+
+def reach_rate(P: np.ndarray, policy: np.ndarray, horizon: int) -> float:
+    """Mean of ``reach_probability`` over all start-goal pairs with start != goal (the reported reach rates)."""
+    H = reach_probability(P, policy, horizon)
+    return float(H[~np.eye(H.shape[0], dtype=bool)].mean())
+
+
+# -- the target side of the TD comparison (Q7) -----------------------------------------------------------------------
+def target_policy_table(target: Any, P: np.ndarray, gamma: float, data_policy: np.ndarray) -> np.ndarray:
+    """The ``(S, G, A)`` policy whose ratio a TD critic estimates: the optimal policy (one-hot) for ``"greedy"``, the
+    data policy for ``"data"``, or the given ``(S, A)`` (repeated over ``G``) or ``(S, G, A)`` table."""
+    S, A, _ = np.shape(P)
+    if isinstance(target, str):
+        if target == "greedy":
+            return np.eye(A)[optimal_goal_policy(P, gamma)]
+        if target != "data":
+            raise ValueError(f"target must be 'greedy', 'data' or a policy table, got {target!r}")
+        target = data_policy
+    table = np.asarray(target, dtype=np.float64)
+    return np.repeat(table[:, None, :], S, axis=1) if table.ndim == 2 else table
+
+
+def target_log_ratio(P: np.ndarray, target_policy: np.ndarray, q: np.ndarray, gamma: float) -> np.ndarray:
+    """``log(M^{pi_g}[s, a, g] / q[g])`` ``(S, A, G)``: what a TD critic with target ``pi_g = target_policy[:, g]``
+    and random goals ``g ~ q`` learns (``goal_q`` over ``q``, the module's 0/0 rule)."""
+    return _log_ratio_of(goal_q(P, target_policy, gamma), np.asarray(q, dtype=np.float64)[None, None, :])
+
+
+# -- everything for one problem, computed once ------------------------------------------------------------------------
+@dataclasses.dataclass(eq=False)
+class ExactTruth:
+    """The exact side of one problem: transitions ``P`` ``(S, A, S)``, data policy ``pi`` ``(S, A)``, ``gamma`` and
+    the state-action distribution ``p_sa`` ``(S, A)`` of the pairs (default: ``1 / (S A)`` everywhere).
+
+    Each property is computed on first use and kept: ``M``, ``m``, ``R``, ``log_R``, ``C``, ``weights``
+    (``p_sa m``, the negatives' mass), ``bayes_loss``, ``optimal_actions``. The methods score a learned table.
+    """
+
+    P: np.ndarray
+    pi: np.ndarray
+    gamma: float
+    p_sa: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        self.P = check_transitions(self.P)
+        S, A, _ = self.P.shape
+        self.pi = check_policy(self.pi, S, A)
+        self.gamma = check_gamma(self.gamma)
+        if self.p_sa is None:
+            self.p_sa = np.full((S, A), 1.0 / (S * A))
+        self.p_sa = check_distribution(self.p_sa, (S, A), "p_sa")
+
+    @cached_property
+    def M(self) -> np.ndarray:
+        return discounted_occupancy(self.P, self.pi, self.gamma)
+
+    @cached_property
+    def m(self) -> np.ndarray:
+        return marginal(self.M, self.p_sa)
+
+    @cached_property
+    def R(self) -> np.ndarray:
+        return ratio(self.M, self.p_sa)
+
+    @cached_property
+    def log_R(self) -> np.ndarray:
+        return log_ratio(self.M, self.p_sa)
+
+    @cached_property
+    def C(self) -> np.ndarray:
+        return bayes_classifier(self.M, self.p_sa)
+
+    @cached_property
+    def weights(self) -> np.ndarray:
+        return loss_weights(self.M, self.p_sa)[1]
+
+    @cached_property
+    def bayes_loss(self) -> float:
+        return expected_loss(self.log_R, self.M, self.p_sa)
+
+    @cached_property
+    def optimal_actions(self) -> np.ndarray:
+        return optimal_goal_policy(self.P, self.gamma)
+
+    def expected_loss(self, logits: np.ndarray) -> float:
+        """Exact expected loss of a logit table ``(S, A, S)``."""
+        return expected_loss(logits, self.M, self.p_sa)
+
+    def excess_loss(self, logits: np.ndarray) -> float:
+        """``loss(logits) / loss(log R) - 1``."""
+        return self.expected_loss(logits) / self.bayes_loss - 1.0
+
+    def reach_rate(self, values_or_actions: np.ndarray, horizon: int) -> float:
+        """Reach rate of an ``(S, G)`` action table, or of the greedy table of ``(S, A, G)`` values."""
+        table = np.asarray(values_or_actions)
+        actions = greedy_actions(table) if table.ndim == 3 else table
+        return reach_rate(self.P, actions, horizon)

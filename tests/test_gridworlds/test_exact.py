@@ -5,10 +5,10 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
+import problems  # its power series sums the definition: no linear solve
 import pytest
 
 import gridworlds
-from crl_autograder import truth  # its power series sums the definition: no linear solve
 from gridworlds import exact
 
 
@@ -27,7 +27,7 @@ def test_occupancy_matches_truncated_power_series(slippery_rooms, gamma):
     env, pi = slippery_rooms
     M = exact.discounted_occupancy(env.P, pi, gamma)
     assert M.shape == (env.n_states, env.n_actions, env.n_states)
-    np.testing.assert_allclose(M, truth.occupancy_by_power_series(env.P, pi, gamma), atol=1e-11, rtol=0)
+    np.testing.assert_allclose(M, problems.occupancy_by_power_series(env.P, pi, gamma), atol=1e-11, rtol=0)
     np.testing.assert_allclose(M.sum(axis=-1), 1.0, atol=1e-12)
 
 

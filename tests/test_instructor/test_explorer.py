@@ -28,7 +28,7 @@ from gridworlds import exact
 
 ROOT = Path(__file__).resolve().parents[2]
 FOUR_ROOMS_RUN = ROOT / "benchmarks" / "results" / "compare"
-GAMMA, HORIZON, TIE = 0.9, 30, 1e-10
+GAMMA, HORIZON, TIE = 0.9, 30, exact.TIE_TOLERANCE
 
 
 # -- synthetic runs and the independent truth -----------------------------------------------------------------------
@@ -39,13 +39,16 @@ def _metrics(layout: str, **extra) -> dict:
 
 
 def _target_log_ratio(P: np.ndarray, target: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """``log(M^{pi_g}[s, a, g] / q[g])`` by one dense solve per goal (not the package's batched code)."""
+    """``log(M^{pi_g}[s, a, g] / q[g])`` by one dense solve per goal (not the package's batched code), with
+    ``gridworlds.exact``'s 0/0 rule: ``-inf`` where the occupancy is 0."""
     S = P.shape[0]
     out = np.empty(P.shape)
     for g in range(S):
         P_g = np.einsum("sa,sax->sx", target[:, g], P)
         V = (1 - GAMMA) * np.linalg.solve(np.eye(S) - GAMMA * P_g, P_g[:, g])
-        out[:, :, g] = np.log((1 - GAMMA) * P[:, :, g] + GAMMA * P @ V) - np.log(q[g])
+        M_g = np.maximum((1 - GAMMA) * P[:, :, g] + GAMMA * P @ V, 0.0)
+        with np.errstate(divide="ignore"):
+            out[:, :, g] = np.where(M_g > 0, np.log(M_g) - np.log(q[g]), -np.inf)
     return out
 
 

@@ -1,4 +1,8 @@
-"""Small seeded problems the graded tests share, built in the grader from ``gridworlds`` (never from student code)."""
+"""Test helpers: small seeded problems the graded tests share, built from ``gridworlds`` (never from student code),
+and independent cross-checks of ``gridworlds.exact`` that follow its 0/0 rule (``R = 0`` where ``M = 0``, ``inf``
+where ``M > 0 = m``; never NaN).
+
+Importable as ``problems`` from any test: ``tests/conftest.py`` puts ``tests/`` on ``sys.path``."""
 
 from __future__ import annotations
 
@@ -42,14 +46,35 @@ def random_mdp(S: int, A: int, seed: int, zeros: float = 0.0) -> np.ndarray:
 
 
 def occupancy(P: np.ndarray, pi: np.ndarray, gamma: float) -> np.ndarray:
+    """``M`` ``(S, A, S)`` by the package's linear solve (``gridworlds.exact.discounted_occupancy``)."""
     return exact.discounted_occupancy(P, pi, gamma)
 
 
+def occupancy_by_power_series(P: np.ndarray, pi: np.ndarray, gamma: float, tol: float = 1e-14) -> np.ndarray:
+    """``M`` ``(S, A, S)`` by summing the series of its definition until a term's mass drops below ``tol``.
+
+    ``M = (1 - gamma) sum_k gamma^k P P_pi^k``: an independent cross-check of the linear solve (no inverse). Cost
+    ``O(log(tol) / log(gamma))`` products of ``(S * A, S)`` by ``(S, S)``.
+    """
+    gamma = exact.check_gamma(gamma)
+    P = exact.check_transitions(P)
+    P_pi = np.einsum("sa,sax->sx", np.asarray(pi, dtype=np.float64), P)
+    M, term, weight = np.zeros_like(P), P.copy(), 1.0 - gamma
+    while weight > tol:
+        M += weight * term
+        term = term @ P_pi
+        weight *= gamma
+    return M
+
+
 def ratio_by_definition(M: np.ndarray, p_sa: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(m, R)`` straight from CONVENTIONS.md's definitions (grader-side truth for Q2 and later questions)."""
+    """``(m, R)`` straight from CONVENTIONS.md's definitions, written apart from ``gridworlds.exact`` (an einsum and
+    an explicit case split) but with its 0/0 rule: ``R = 0`` where ``M = 0``, ``inf`` where ``M > 0 = m``."""
+    M = np.asarray(M, dtype=np.float64)
     m = np.einsum("sa,sax->x", p_sa, M)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        R = M / m[None, None, :]
+    reached = np.broadcast_to(m > 0, M.shape)
+    R = np.where(M > 0, np.inf, 0.0)
+    R[reached] = (M / np.where(m > 0, m, 1.0)[None, None, :])[reached]
     return m, R
 
 
