@@ -3,17 +3,17 @@
     python benchmarks/critic_training.py                      # both studies, results in benchmarks/results/
     python benchmarks/critic_training.py --study time --parametrisations l2
 
-*time*: for each parametrisation with its default hyperparameters (``scaffolding.training.DEFAULT_CONFIGS``) on 2000
+*time*: for each parametrisation with its default hyperparameters (``scaffolding.config.DEFAULT_CONFIGS``) on 2000
 trajectories, training runs of doubling length (125, 250, ... steps up to ``--max-steps``); each run starts from
 scratch with the learning-rate schedule spread over its own length. Reported: the wall time of the shortest run whose
 weighted Pearson reaches ``--target`` (0.95), with that run's excess loss and reach rate.
 
-*data*: crl-compare's default training run (``crl_compare.cli.DEFAULT_TRAINING``: l2, batch 1024, 2000 steps) on
-datasets of increasing size (trajectories of length 100); a plot of Pearson, excess loss and reach rate against the
+*data*: crl-compare's training run (the ``compare`` preset, ``scaffolding.config.COMPARE``: l2, batch 1024, 2000 steps)
+on datasets of increasing size (trajectories of length 100); a plot of Pearson, excess loss and reach rate against the
 number of transitions.
 
 Every run is one ``TrainingConfig`` and one ``CompareSettings``, scored by ``crl_compare.cli.run`` against
-``crl_autograder.truth``. One process, one torch thread (``--n-threads``): run nothing else heavy at the same time,
+``gridworlds.exact``. One process, one torch thread (``--n-threads``): run nothing else heavy at the same time,
 timings are wall-clock.
 """
 
@@ -24,8 +24,8 @@ import dataclasses
 import json
 from pathlib import Path
 
-from crl_compare.cli import DEFAULT_TRAINING, CompareSettings, run
-from scaffolding.training import resolve_config
+from crl_compare.cli import CompareSettings, run
+from scaffolding.config import COMPARE, resolve_config
 
 
 def time_to_target(parametrisations, target, max_steps, threads, n_trajectories, max_excess=0.05):
@@ -69,7 +69,7 @@ def time_to_target(parametrisations, target, max_steps, threads, n_trajectories,
 def data_sweep(sizes, parametrisation, threads):
     rows = []
     for n in sizes:
-        config = dataclasses.replace(DEFAULT_TRAINING, parametrisation=parametrisation, n_threads=threads)
+        config = dataclasses.replace(COMPARE, parametrisation=parametrisation, n_threads=threads)
         metrics = run(CompareSettings(n_trajectories=n, quiet=True), config)["metrics"]
         keys = ("pearson", "spearman", "excess_loss", "reach_rate_learned", "reach_rate_exact_ratio")
         rows.append({"transitions": n * 100, **{k: metrics[k] for k in keys}})

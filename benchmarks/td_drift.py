@@ -13,6 +13,7 @@ import torch
 
 import gridworlds
 from crl_compare import td as engine
+from scaffolding.config import TDConfig
 from solutions import td as td_solution
 
 
@@ -25,7 +26,7 @@ def main() -> None:
         d = gridworlds.collect_trajectories(env, pi, n_traj, 100, 0)
         for steps in (3000, 12_000):
             for decay in (True, False):
-                config = engine.TDConfig(n_steps=steps, decay=decay)
+                config = TDConfig(n_steps=steps, decay=decay)
                 m = engine.compare_td(d, env.unwrapped.P, 0.9, pi, td_module=td_solution, config=config, with_mc=False)[
                     "metrics"
                 ]

@@ -5,9 +5,9 @@ Estimators (all on the same uniform-policy data, all estimating the data policy'
 * ``mc_contrastive``: a free ``(S, A, S)`` logit table trained with binary NCE on Monte Carlo future pairs
   (``crl_compare.td.train_mc``); ``M_hat ~ exp(f) m_hat`` with ``m_hat`` the sampler's future marginal, rows normalised;
 * ``td_contrastive``: the C-learning TD loss on the same table with the data's next action (SARSA, so the fixed point
-  is the data policy's ratio, ``crl_compare.td.train_td``); ``M_hat ~ exp(f) q``, rows normalised;
-* ``sr_td``: the tabular successor representation by TD (``crl_compare.td.sr_by_td``);
-* ``mc_counts``: the count-based Monte Carlo estimate (``crl_compare.td.count_occupancy``).
+  is the data policy's ratio, ``scaffolding.td.train_td``); ``M_hat ~ exp(f) q``, rows normalised;
+* ``sr_td``: the tabular successor representation by TD (``scaffolding.td.sr_by_td``);
+* ``mc_counts``: the count-based Monte Carlo estimate (``scaffolding.td.count_occupancy``).
 
 Error: the mean over all ``(s, a)`` of the total-variation distance ``0.5 sum_x |M_hat[s, a, x] - M[s, a, x]|``
 to the exact ``M`` (``gridworlds.exact``). Every trained estimator gets the same optimisation budget whatever the data
@@ -32,8 +32,10 @@ import torch
 
 import gridworlds
 import solutions.td as td_solution
-from crl_compare import td as engine
+from crl_compare import td as compare
 from gridworlds import exact
+from scaffolding import td as engine
+from scaffolding.config import TDConfig
 
 GAMMA = 0.9
 LENGTH = 100
@@ -65,16 +67,14 @@ def estimate(method: str, dataset: gridworlds.Dataset, seed: int) -> np.ndarray:
     if method == "mc_counts":
         return engine.count_occupancy(dataset, GAMMA)
     if method == "sr_td":
-        return engine.sr_by_td(dataset, GAMMA, td_solution, n_steps=STEPS, batch_size=BATCH, lr=0.5, seed=seed)
+        return engine.sr_by_td(dataset, GAMMA, module=td_solution, n_steps=STEPS, batch_size=BATCH, lr=0.5, seed=seed)
     if method == "td_contrastive":
         # Bootstrapping needs many target refreshes: a faster target (tau 0.1) and rate, and 8 random goals per
         # transition (four_rooms, 1e5 transitions: mean TV 0.51 with the crl-compare defaults, 0.06 with these).
-        td_config = engine.TDConfig(
-            n_steps=STEPS, batch_size=BATCH, lr=0.05, tau=0.1, goals_per_transition=8, seed=seed
-        )
-        f, _ = engine.train_td(dataset, GAMMA, td_solution, target="data", config=td_config)
+        td_config = TDConfig(n_steps=STEPS, batch_size=BATCH, lr=0.05, tau=0.1, goals_per_transition=8, seed=seed)
+        f, _ = engine.train_td(dataset, GAMMA, module=td_solution, target="data", config=td_config)
         return _normalise(np.exp(f) * engine.goal_distribution(dataset)[None, None, :])
-    f = engine.train_mc(dataset, GAMMA, engine.TDConfig(n_steps=STEPS, batch_size=MC_BATCH, seed=seed))
+    f = compare.train_mc(dataset, GAMMA, TDConfig(n_steps=STEPS, batch_size=MC_BATCH, seed=seed))
     return _normalise(np.exp(f) * future_marginal(dataset, seed=seed)[None, None, :])
 
 

@@ -1,12 +1,14 @@
 r"""``crl-compare``: train a contrastive critic on a gridworld and compare it with the exact occupancy ratio.
 
-Read top to bottom. Two dataclasses hold every setting, each with one name and one default:
-``scaffolding.training.TrainingConfig`` (how the critic is trained; crl-compare's own defaults are
-``DEFAULT_TRAINING``) and ``CompareSettings`` (everything else: the map, the data, the implementation, the outputs).
-The command line is derived from their fields (``n_steps`` -> ``--n-steps``), so a new or renamed field needs no edit
-here. ``run`` collects data with the uniform policy, trains the critic of the chosen implementation (``--impl``),
-scores it against ``crl_autograder.truth``, and with ``--out DIR`` writes ``metrics.json``, ``tables.npz`` and
-``comparison.png`` (plus ``explorer.html`` with ``--html``).
+Read top to bottom. Three dataclasses hold every setting, each with one name and one default:
+``scaffolding.config.TrainingConfig`` (how the Monte Carlo critic is trained; crl-compare's defaults are the
+``compare`` preset, ``scaffolding.config.COMPARE``), ``scaffolding.config.TDConfig`` (how the TD critic of
+``--method td`` is trained; defaults: the ``td`` preset) and ``CompareSettings`` (everything else: the map, the data,
+the implementation, the outputs). The command line is derived from their fields (``n_steps`` -> ``--n-steps``), so a
+new or renamed field needs no edit here; a field both configs have (``--n-steps``, ``--batch-size``, ``--lr``,
+``--seed``) sets the one of the chosen ``--method``. ``run`` collects data with the uniform policy, trains the critic
+of the chosen implementation (``--impl``), scores it against ``gridworlds.exact``, and with ``--out DIR`` writes
+``metrics.json``, ``tables.npz`` and ``comparison.png`` (plus ``explorer.html`` with ``--html``).
 
 What is compared (weights ``w[s, a, g] = p_sa[s, a] m[g]``, the distribution of the negatives):
 
@@ -14,7 +16,7 @@ What is compared (weights ``w[s, a, g] = p_sa[s, a] m[g]``, the distribution of 
 * the excess loss ``loss(f) / loss(log R) - 1`` of the exact expected classifier loss (minus lecture Eq. 9);
 * goal-reaching: the probability of arriving at ``g`` within ``horizon`` steps, averaged over all start-goal pairs,
   for the greedy policy ``argmax_a f``, the greedy policy on the exact ratio, and the optimal policy (greedy ties:
-  ``crl_autograder.truth``'s one rule).
+  ``gridworlds.exact``'s one rule).
 
 ``p_sa`` is the empirical state-action distribution of the dataset (the positives' ``(s, a)``) and ``M`` the exact
 occupancy of the data policy, so ``log R`` is what a perfect classifier on infinitely many pairs from this data's
@@ -35,20 +37,14 @@ from typing import Any
 import numpy as np
 
 import gridworlds
-from crl_autograder import truth
+from gridworlds import exact
 from gridworlds.metrics import weighted_pearson, weighted_spearman
 from scaffolding import training
-from scaffolding.training import TrainingConfig
+from scaffolding.config import COMPARE, TD, TDConfig, TrainingConfig, config_fields
 
+from . import td
+from .figures import comparison_figure, td_figure
 from .impl import load_module
-
-#: crl-compare's training run. Why these values: the ``l2`` critic (lecture Sec. 3.2) is the one whose greedy policy
-#: reaches goals: on four_rooms with gamma 0.9 the ``mlp`` critic reaches the Pearson target but its greedy policy
-#: gets stuck for far goals (about 50% of start-goal pairs). Far goals are rare positives under the uniform data
-#: policy, so the data size and the batch (1024, i.e. a million negatives a step) matter more than the number of
-#: steps. Measured (seeds 0, 1, 2; one thread, quiet machine): Pearson 0.973 / 0.972 / 0.979, excess loss 2.9% /
-#: 3.0% / 3.0%, greedy reach rate 92.6% / 93.8% / 95.1% (exact-ratio greedy 100%), 42-48 s in all.
-DEFAULT_TRAINING = TrainingConfig(parametrisation="l2", n_steps=2000, batch_size=1024, repr_dim=64, hidden=256)
 
 
 def _default_impl() -> str:
@@ -95,11 +91,15 @@ def collect(settings: CompareSettings, config: TrainingConfig) -> tuple[Any, np.
 
 
 def train(settings: CompareSettings, config: TrainingConfig, dataset: Any) -> tuple[np.ndarray, dict, float]:
-    """Train the implementation's critic (``scaffolding.training.train_critic`` through its ``critic`` module, so
-    its ``Critic``, loss and sampler are what runs); return ``(logits (S, A, S), log, seconds)``."""
+    """Train the implementation's critic (``scaffolding.training.train_critic`` with its ``critic`` module and its
+    ``sampling.sample_positive_pairs``, so its ``Critic``, loss and sampler are what runs); return
+    ``(logits (S, A, S), log, seconds)``."""
     critic_module = load_module(settings.impl, "critic")
+    sampler = load_module(settings.impl, "sampling").sample_positive_pairs
     start = time.perf_counter()
-    critic, log = training.train_critic(dataset, config, critic_module=critic_module, progress=not settings.quiet)
+    critic, log = training.train_critic(
+        dataset, config, module=critic_module, sampler=sampler, progress=not settings.quiet
+    )
     seconds = time.perf_counter() - start
     S, A = dataset.n_states, dataset.n_actions
     logits = np.asarray(critic.logit_table(), dtype=np.float64)
@@ -108,31 +108,33 @@ def train(settings: CompareSettings, config: TrainingConfig, dataset: Any) -> tu
     return logits, log, seconds
 
 
-def score(exact: truth.ExactTruth, logits: np.ndarray, horizon: int) -> dict[str, float]:
+def score(truth: exact.ExactTruth, logits: np.ndarray, horizon: int) -> dict[str, float]:
     """The metrics of a logit table against the exact side (see the module docstring)."""
-    learned_loss = exact.expected_loss(logits)
+    learned_loss = truth.expected_loss(logits)
     return {
-        "pearson": weighted_pearson(logits, exact.log_R, exact.weights),
-        "spearman": weighted_spearman(logits, exact.log_R, exact.weights),
+        "pearson": weighted_pearson(logits, truth.log_R, truth.weights),
+        "spearman": weighted_spearman(logits, truth.log_R, truth.weights),
         "loss_learned": learned_loss,
-        "loss_bayes_optimal": exact.bayes_loss,
-        "excess_loss": learned_loss / exact.bayes_loss - 1.0,
-        "reach_rate_learned": exact.reach_rate(logits, horizon),
-        "reach_rate_exact_ratio": exact.reach_rate(exact.log_R, horizon),
-        "reach_rate_optimal": exact.reach_rate(exact.optimal_actions, horizon),
+        "loss_bayes_optimal": truth.bayes_loss,
+        "excess_loss": learned_loss / truth.bayes_loss - 1.0,
+        "reach_rate_learned": truth.reach_rate(logits, horizon),
+        "reach_rate_exact_ratio": truth.reach_rate(truth.log_R, horizon),
+        "reach_rate_optimal": truth.reach_rate(truth.optimal_actions, horizon),
     }
 
 
-def run(settings: CompareSettings, config: TrainingConfig = DEFAULT_TRAINING) -> dict[str, Any]:
-    """Train, compare, and return ``{"metrics": ..., "tables": ..., "log": ..., "env": ...}``."""
+def run(settings: CompareSettings, config: TrainingConfig = COMPARE, td_config: TDConfig = TD) -> dict[str, Any]:
+    """Train, compare, and return ``{"metrics": ..., "tables": ..., "log": ..., "env": ...}`` (``td_config``: the TD
+    critic's settings, used with ``settings.method == "td"``; its seed is ``config.seed``, which also seeds the
+    data)."""
     t_start = time.perf_counter()
     env, pi, dataset = collect(settings, config)
     if settings.method == "td":
-        return run_td(settings, config, env, pi, dataset, t_start)
+        return run_td(settings, config, dataclasses.replace(td_config, seed=config.seed), env, pi, dataset, t_start)
     logits, log, train_seconds = train(settings, config, dataset)
-    exact = truth.ExactTruth(env.P, pi, config.gamma, gridworlds.empirical_sa_distribution(dataset))
+    truth = exact.ExactTruth(env.P, pi, config.gamma, gridworlds.empirical_sa_distribution(dataset))
     metrics = {
-        **score(exact, logits, settings.horizon),
+        **score(truth, logits, settings.horizon),
         "train_seconds": train_seconds,
         "total_seconds": time.perf_counter() - t_start,
         "n_states": env.n_states,
@@ -141,13 +143,13 @@ def run(settings: CompareSettings, config: TrainingConfig = DEFAULT_TRAINING) ->
     }
     tables = {
         "logits": logits,
-        "log_ratio": exact.log_R,
-        "M": exact.M,
+        "log_ratio": truth.log_R,
+        "M": truth.M,
         "P": env.P,
         "pi": pi,
         "gamma": np.float64(config.gamma),
-        "p_sa": exact.p_sa,
-        "optimal_policy": exact.optimal_actions,
+        "p_sa": truth.p_sa,
+        "optimal_policy": truth.optimal_actions,
         "cells": env.cells,  # (S, 2) row, col of each state
         "walls": env.walls,  # (H, W) bool map: with cells, enough to draw the map
         "loss_curve": np.asarray(log["loss"], dtype=np.float64),
@@ -156,12 +158,16 @@ def run(settings: CompareSettings, config: TrainingConfig = DEFAULT_TRAINING) ->
 
 
 def run_td(
-    settings: CompareSettings, config: TrainingConfig, env: Any, pi: np.ndarray, dataset: Any, t_start: float
+    settings: CompareSettings,
+    config: TrainingConfig,
+    td_config: TDConfig,
+    env: Any,
+    pi: np.ndarray,
+    dataset: Any,
+    t_start: float,
 ) -> dict[str, Any]:
-    """``--method td``: the implementation's Q7 critic (``crl_compare.td``) on the same data; its own
-    hyperparameters are ``crl_compare.td.TDConfig``'s, seeded by ``config.seed``."""
-    from . import td
-
+    """``--method td``: the implementation's Q7 critic (``crl_compare.td.compare_td``) on the same data, trained
+    with ``td_config``; ``config`` gives only ``gamma`` (and, through the caller, the seed)."""
     target = td.parse_target(settings.target, env.n_states, env.n_actions)
     result = td.compare_td(
         dataset,
@@ -171,14 +177,14 @@ def run_td(
         target=target,
         target_name=settings.target,
         td_module=load_module(settings.impl, "td"),
-        config=td.TDConfig(seed=config.seed),
+        config=td_config,
         horizon=settings.horizon,
     )
     result["metrics"].update(
         total_seconds=time.perf_counter() - t_start,
         n_states=env.n_states,
         n_actions=env.n_actions,
-        config=run_config(settings, config),
+        config=run_config(settings, config, td_config),
     )
     result["tables"].update(cells=env.cells, walls=env.walls, pi=pi)
     result["env"] = env
@@ -203,9 +209,13 @@ def format_td_table(metrics: dict[str, Any]) -> str:
     )
 
 
-def run_config(settings: CompareSettings, config: TrainingConfig) -> dict[str, Any]:
-    """Both dataclasses as one flat JSON-ready dict (the ``config`` of ``metrics.json``)."""
-    values = {**dataclasses.asdict(settings), **dataclasses.asdict(config)}
+def run_config(settings: CompareSettings, config: TrainingConfig, td_config: TDConfig | None = None) -> dict[str, Any]:
+    """The dataclasses as one flat JSON-ready dict (the ``config`` of ``metrics.json``). A TD run records
+    ``TDConfig``'s fields and, of ``TrainingConfig``, only ``gamma`` (the rest did not run)."""
+    if td_config is None:
+        values = {**dataclasses.asdict(settings), **dataclasses.asdict(config)}
+    else:
+        values = {**dataclasses.asdict(settings), "gamma": config.gamma, **dataclasses.asdict(td_config)}
     return {k: str(v) if isinstance(v, Path) else v for k, v in values.items()}
 
 
@@ -234,7 +244,6 @@ def format_table(metrics: dict[str, Any]) -> str:
 def write_outputs(result: dict[str, Any], settings: CompareSettings) -> list[Path]:
     """``metrics.json``, ``tables.npz`` and ``comparison.png`` in ``settings.out`` (created), and ``explorer.html``
     with ``settings.html``. JSON is written atomically. Returns the paths written."""
-    from .figures import comparison_figure
 
     out = Path(settings.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -245,8 +254,6 @@ def write_outputs(result: dict[str, Any], settings: CompareSettings) -> list[Pat
     s = settings.state if settings.state is not None else 0  # top-left room
     g = settings.goal if settings.goal is not None else result["env"].n_states - 1  # bottom-right: far away
     if settings.method == "td":
-        from .td import td_figure
-
         td_figure(result, out / "comparison.png")
     else:
         comparison_figure(result, state=int(s), action=settings.action, goal=int(g), path=out / "comparison.png")
@@ -266,9 +273,11 @@ def _write_explorer(out: Path) -> Path:
     return Path(write_explorer(out / "tables.npz", out / "metrics.json", out / "explorer.html"))
 
 
-# -- the command line, derived from the two dataclasses ---------------------------------------------------------------
+# -- the command line, derived from the dataclasses -------------------------------------------------------------------
 #: Options renamed when the command line came to be derived from ``TrainingConfig``: still accepted, not listed.
 RENAMED_OPTIONS = {"--steps": "n_steps", "--threads": "n_threads"}
+#: The settings both training configs have: on the command line they set the one of the chosen ``--method``.
+SHARED_FIELDS = tuple(name for name in config_fields(TDConfig) if name in config_fields(TrainingConfig))
 
 
 def _option_type(hint: Any) -> tuple[Any, bool]:
@@ -293,17 +302,30 @@ def _converter(kind: Any, optional: bool, name: str) -> Any:
     return convert
 
 
-def add_dataclass_options(parser: argparse.ArgumentParser, cls: type, defaults: Any, title: str) -> None:
-    """One ``--field-name`` option per field of the dataclass ``cls``, defaulting to ``defaults``' value; the help
-    is the field's ``metadata["help"]``. A ``bool`` field is a flag that turns on."""
+def add_dataclass_options(
+    parser: argparse.ArgumentParser,
+    cls: type,
+    defaults: Any,
+    title: str,
+    skip: tuple[str, ...] = (),
+    suppress: bool = False,
+) -> None:
+    """One ``--field-name`` option per field of the dataclass ``cls`` (except ``skip``), defaulting to ``defaults``'
+    value (none at all with ``suppress``: then only the options given appear); the help is the field's
+    ``metadata["help"]``. A ``bool`` field is a flag that turns on, or ``--no-...`` off when its default is on."""
     group = parser.add_argument_group(title)
     hints = typing.get_type_hints(cls)
     for field in dataclasses.fields(cls):
+        if field.name in skip:
+            continue
         flag = "--" + field.name.replace("_", "-")
         default, help_text = getattr(defaults, field.name), field.metadata.get("help", "")
+        if suppress:
+            default = argparse.SUPPRESS
         kind, optional = _option_type(hints[field.name])
         if kind is bool:
-            group.add_argument(flag, dest=field.name, action="store_true", default=default, help=help_text)
+            action = argparse.BooleanOptionalAction if getattr(defaults, field.name) else "store_true"
+            group.add_argument(flag, dest=field.name, action=action, default=default, help=help_text)
             continue
         convert = _converter(kind, optional, field.name)
         group.add_argument(
@@ -311,36 +333,64 @@ def add_dataclass_options(parser: argparse.ArgumentParser, cls: type, defaults: 
         )
         for old, new in RENAMED_OPTIONS.items():
             if new == field.name:
-                group.add_argument(old, dest=field.name, type=convert, help=argparse.SUPPRESS)
+                group.add_argument(old, dest=field.name, type=convert, default=default, help=argparse.SUPPRESS)
 
 
-def parse_args(argv: list[str] | None = None) -> tuple[CompareSettings, TrainingConfig]:
-    """``(settings, training config)`` from a command line (errors exit with argparse's usage message)."""
+def _parser(suppress: bool = False) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="crl-compare",
         description="Train a contrastive critic on a gridworld and compare it with the exact occupancy ratio.",
-        epilog="--seed also seeds the dataset. Options accept None where the setting may be None.",
+        epilog=(
+            "--seed also seeds the dataset. Options accept None where the setting may be None. With --method td, "
+            f"{', '.join('--' + f.replace('_', '-') for f in SHARED_FIELDS)} set the TD critic's settings "
+            f"(defaults {', '.join(f'{f}={getattr(TD, f)}' for f in SHARED_FIELDS)})."
+        ),
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
-    add_dataclass_options(parser, TrainingConfig, DEFAULT_TRAINING, "training (scaffolding.training.TrainingConfig)")
-    add_dataclass_options(parser, CompareSettings, CompareSettings(), "comparison")
+    add_dataclass_options(
+        parser, TrainingConfig, COMPARE, "training (scaffolding.config.TrainingConfig)", suppress=suppress
+    )
+    add_dataclass_options(
+        parser, TDConfig, TD, "TD training, --method td (scaffolding.config.TDConfig)", SHARED_FIELDS, suppress
+    )
+    add_dataclass_options(parser, CompareSettings, CompareSettings(), "comparison", suppress=suppress)
+    return parser
+
+
+def parse_args(argv: list[str] | None = None) -> tuple[CompareSettings, TrainingConfig, TDConfig]:
+    """``(settings, training config, TD config)`` from a command line (errors exit with argparse's usage message).
+
+    An option that does not apply to the chosen ``--method`` is an error, not silently ignored."""
+    parser = _parser()
     args = vars(parser.parse_args(argv))
+    given = set(vars(_parser(suppress=True).parse_args(argv)))
     settings = CompareSettings(**{f.name: args[f.name] for f in dataclasses.fields(CompareSettings)})
     if settings.method not in ("mc", "td"):
         parser.error(f"--method must be mc or td, got {settings.method!r}")
     if settings.html and settings.out is None:
         parser.error("--html writes OUT/explorer.html: give --out DIR too")
+    mc_only = set(config_fields(TrainingConfig)) - set(SHARED_FIELDS) - {"gamma", "seed"}
+    td_only = set(config_fields(TDConfig)) - set(SHARED_FIELDS)
+    wrong = sorted(given & (mc_only if settings.method == "td" else td_only))
+    if wrong:
+        names = ", ".join("--" + name.replace("_", "-") for name in wrong)
+        parser.error(f"{names} do(es) not apply to --method {settings.method}")
     try:
-        config = TrainingConfig(**{f.name: args[f.name] for f in dataclasses.fields(TrainingConfig)})
+        mc_values = {name: args[name] for name in config_fields(TrainingConfig)}
+        if settings.method == "td":  # the shared options were the TD critic's; the seed seeds the data too
+            mc_values.update({name: getattr(COMPARE, name) for name in SHARED_FIELDS if name != "seed"})
+        config = TrainingConfig(**mc_values)
+        td_changes = {name: args[name] for name in config_fields(TDConfig) if name in td_only or name in given}
+        td_config = dataclasses.replace(TD, **td_changes)
     except ValueError as err:
         parser.error(str(err))
-    return settings, config
+    return settings, config, td_config
 
 
 def main(argv: list[str] | None = None) -> int:
-    settings, config = parse_args(argv)
+    settings, config, td_config = parse_args(argv)
     try:
-        result = run(settings, config)
+        result = run(settings, config, td_config)
         print(format_table(result["metrics"]))
         if settings.out is not None:
             print("wrote " + ", ".join(str(p) for p in write_outputs(result, settings)))
@@ -352,6 +402,3 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == "__main__":
     raise SystemExit(main())
-
-
-__all__ = ["DEFAULT_TRAINING", "CompareSettings", "TrainingConfig", "collect", "main", "parse_args", "run", "score"]

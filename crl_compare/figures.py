@@ -12,8 +12,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.colors import TwoSlopeNorm  # noqa: E402
 
-from crl_autograder import truth  # noqa: E402
-from gridworlds import ACTION_NAMES  # noqa: E402
+from gridworlds import ACTION_NAMES, exact  # noqa: E402
 from gridworlds.plotting import plot_policy, plot_state_values  # noqa: E402
 
 
@@ -94,8 +93,8 @@ def _curve_panel(ax: plt.Axes, tables: dict, metrics: dict) -> None:
 def _policy_panel(ax: plt.Axes, env: Any, tables: dict, metrics: dict, goal: int) -> None:
     """The greedy policy of the learned critic towards one goal, over its exact reach probability."""
     horizon = metrics["config"]["horizon"]
-    learned_actions = truth.greedy_actions(tables["logits"])
-    reach = truth.reach_probability(env.P, learned_actions, horizon)[:, goal]
+    learned_actions = exact.greedy_actions(tables["logits"])
+    reach = exact.reach_probability(env.P, learned_actions, horizon)[:, goal]
     plot_state_values(env, reach, ax, cmap="Greens", vmin=0, vmax=1, label=f"Pr(reach $g$ in {horizon})")
     plot_policy(env, learned_actions[:, goal], ax, goal=goal)
     ax.set_title(
@@ -126,5 +125,31 @@ def comparison_figure(result: dict[str, Any], *, state: int, action: int, goal: 
         f"slip = {config['slip']}, {config['impl']}",
         fontsize=14,
     )
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def td_figure(result: dict[str, Any], path: Any) -> None:
+    """``comparison.png`` for ``--method td``: learned logits against the target's exact ``log(M^{pi_g} / q)``, the TD
+    critic beside the Monte Carlo table on the same data (entries with weight ``p_sa q`` > 0, finite truth)."""
+    tables, metrics = result["tables"], result["metrics"]
+    truth_table = tables["log_ratio"]
+    weights = tables["p_sa"][:, :, None] * tables["goal_distribution"][None, None, :]
+    mask = (weights > 0) & np.isfinite(truth_table)
+    panels = [("TD critic", tables["logits"], metrics["pearson"], metrics["reach_rate_learned"])]
+    if "mc_logits" in tables:
+        panels.append(
+            ("Monte Carlo table", tables["mc_logits"], metrics["mc_pearson_vs_target"], metrics["mc_reach_rate"])
+        )
+    fig, axes = plt.subplots(1, len(panels), figsize=(5 * len(panels), 4.5), squeeze=False)
+    x = truth_table[mask]
+    for ax, (name, logits, r, reach) in zip(axes[0], panels, strict=True):
+        ax.scatter(x, logits[mask], s=2, alpha=0.2)
+        lo, hi = float(x.min()), float(x.max())
+        ax.plot([lo, hi], [lo, hi], "k--", lw=1)
+        ax.set_xlabel(f"exact log(M^target / q), target = {metrics['target']}")
+        ax.set_ylabel("learned logit f(s, a, g)")
+        ax.set_title(f"{name}\nweighted Pearson {r:.3f}, greedy reach {100 * reach:.1f}%")
+    fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -1,8 +1,14 @@
 """The outer loops of Q4 (given): goal-conditioned tables, evaluation, dataset merging, exact policy iteration and
 the data-driven contrastive RL loop.
 
-The loops call the student's functions through ``policy_module`` (``greedy_policy``, ``ratio_step``,
-``collect_with_extracted_policy``), so the student's versions are what runs.
+The loops take the student's ``policy`` module as ``module=`` and call its functions, so the student's versions are
+what runs (``goal_reaching_rate`` takes the student's rollout as a callable):
+
+* ``module.greedy_policy(values (S, A, G), tie_tolerance=...)``: ``(S, G)`` int actions;
+* ``module.ratio_step(P (S, A, S), actions (S, G), gamma)``: ``R (S, A, G)``, each goal's ratio under its policy;
+* ``module.collect_with_extracted_policy(env, actions (S, G), n_trajectories, length, epsilon, seed)``: a
+  ``gridworlds.Dataset``;
+* ``rollout(P, actions (S, G), starts (N,), goals (N,), horizon, rng)``: ``(N,)`` bool, reached within the horizon.
 """
 
 from __future__ import annotations
@@ -11,6 +17,12 @@ import types
 from typing import Any
 
 import numpy as np
+
+import gridworlds
+from gridworlds import exact
+from gridworlds.exact import RATIO_TIE_TOLERANCE
+
+from .config import DEFAULT_PARAMETRISATION
 
 
 def goal_conditioned_table(actions: np.ndarray, n_actions: int, epsilon: float = 0.0) -> np.ndarray:
@@ -27,16 +39,12 @@ def goal_conditioned_table(actions: np.ndarray, n_actions: int, epsilon: float =
 def evaluate_policy_exact(P: np.ndarray, actions: np.ndarray, gamma: float) -> np.ndarray:
     """Exact goal-reaching values ``V[s, g] = (1 - gamma) sum_t gamma^t Pr(s_{t+1} = g | s_0 = s, pi_g)`` of an
     ``(S, G)`` action table (``gridworlds.exact.goal_values``). Returns ``(S, G)``."""
-    from gridworlds import exact
-
     return exact.goal_values(P, np.asarray(actions, dtype=np.int64), gamma)
 
 
 def exact_reaching_probability(P: np.ndarray, actions: np.ndarray, horizon: int) -> np.ndarray:
     """``Pr(s_t = g for some 1 <= t <= horizon | s_0 = s)`` under the action table, exactly, ``(S, G)``
     (``gridworlds.exact.reach_probability``): the independent truth for ``rollout_goal_reaching``."""
-    from gridworlds import exact
-
     return exact.reach_probability(P, np.asarray(actions, dtype=np.int64), int(horizon))
 
 
@@ -55,8 +63,6 @@ def goal_reaching_rate(
 def merge_datasets(first: Any, second: Any) -> Any:
     """All trajectories of two datasets of equal trajectory length, as one ``gridworlds.Dataset`` without commanded
     goals (hindsight relabelling ignores them)."""
-    import gridworlds
-
     if first.actions.shape[1] != second.actions.shape[1]:
         raise ValueError(
             f"datasets must have equal trajectory lengths, got {first.actions.shape[1]} and {second.actions.shape[1]}"
@@ -73,10 +79,10 @@ def exact_ratio_iteration(
     P: np.ndarray,
     gamma: float,
     *,
-    policy_module: types.ModuleType,
+    module: types.ModuleType,
     initial_actions: np.ndarray | None = None,
     max_iterations: int = 200,
-    tie_tolerance: float = 1e-9,
+    tie_tolerance: float = RATIO_TIE_TOLERANCE,
     greedy: Any = None,
     ratio: Any = None,
 ) -> tuple[np.ndarray, list[np.ndarray]]:
@@ -87,9 +93,7 @@ def exact_ratio_iteration(
     policy is built with ``gridworlds.exact.discounted_occupancy`` and passed to it with ``p_sa`` uniform (slower).
     Returns ``(actions, history)``: the final ``(S, G)`` table and the tables from the initial one to the final.
     """
-    from gridworlds import exact
-
-    greedy = greedy or policy_module.greedy_policy
+    greedy = greedy or module.greedy_policy
     P = np.asarray(P, dtype=np.float64)
     S, A, _ = P.shape
     actions = np.full((S, S), A - 1, dtype=np.int64) if initial_actions is None else np.asarray(initial_actions)
@@ -97,7 +101,7 @@ def exact_ratio_iteration(
     history = [actions.copy()]
     for _ in range(max_iterations):
         if ratio is None:
-            R = np.asarray(policy_module.ratio_step(P, actions, gamma), dtype=np.float64)
+            R = np.asarray(module.ratio_step(P, actions, gamma), dtype=np.float64)
         else:
             R = np.empty((S, A, S))
             for g in range(S):
@@ -114,7 +118,7 @@ def exact_ratio_iteration(
 def contrastive_rl_loop(
     env: Any,
     *,
-    policy_module: types.ModuleType,
+    module: types.ModuleType,
     train: Any,
     gamma: float = 0.9,
     n_iterations: int = 3,
@@ -122,7 +126,7 @@ def contrastive_rl_loop(
     length: int = 100,
     epsilon: float = 0.2,
     seed: int = 0,
-    parametrisation: str = "l2",
+    parametrisation: str = DEFAULT_PARAMETRISATION,
     greedy: Any = None,
     train_kwargs: dict | None = None,
     horizon: int = 50,
@@ -131,15 +135,13 @@ def contrastive_rl_loop(
 
     Iteration 0 collects ``n_trajectories`` with the uniform policy. Every iteration fits a critic (``train``, e.g.
     ``critic.train_critic``) on all data so far, extracts ``actions = greedy(logit_table)``, and collects
-    ``n_trajectories`` more with ``policy_module.collect_with_extracted_policy``. Returns one dict per iteration:
+    ``n_trajectories`` more with ``module.collect_with_extracted_policy``. Returns one dict per iteration:
     ``actions``, ``values`` (exact goal values), ``value_fraction`` (mean over ``s != g`` of ``V / V*``),
     ``success_rate`` (exact probability of reaching the goal within ``horizon`` steps, mean over ``s != g``),
     ``n_transitions``.
     """
-    import gridworlds
-    from gridworlds import exact
 
-    greedy = greedy or policy_module.greedy_policy
+    greedy = greedy or module.greedy_policy
     base = env.unwrapped
     P, S, A = base.P, base.n_states, base.n_actions
     V_star, off_diagonal = exact.optimal_goal_values(P, gamma), ~np.eye(S, dtype=bool)
@@ -161,7 +163,7 @@ def contrastive_rl_loop(
             }
         )
         if iteration + 1 < n_iterations:
-            fresh = policy_module.collect_with_extracted_policy(
+            fresh = module.collect_with_extracted_policy(
                 env, actions, n_trajectories, length, epsilon, seed + 1000 * (iteration + 1)
             )
             data = merge_datasets(data, fresh)

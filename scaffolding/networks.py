@@ -13,7 +13,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-PARAMETRISATIONS = ("mlp", "inner_product", "l2")
+from .config import PARAMETRISATIONS
 
 
 def mlp(sizes: list[int]) -> nn.Sequential:

@@ -7,11 +7,12 @@ import dataclasses
 import json
 
 import numpy as np
+import problems
 import pytest
 
-from crl_autograder import truth
 from crl_compare import cli
-from scaffolding.training import TrainingConfig
+from scaffolding import config as presets
+from scaffolding.config import TDConfig, TrainingConfig
 
 TINY = [
     "--layout", "open", "--gamma", "0.8", "--slip", "0.1", "--n-trajectories", "200", "--length", "20",
@@ -52,7 +53,7 @@ def test_exact_side_recomputes_independently(outputs):
     with np.load(outputs / "tables.npz") as t:
         P, pi, gamma, p_sa, log_ratio, logits = (t[k] for k in ("P", "pi", "gamma", "p_sa", "log_ratio", "logits"))
     # The power series of CONVENTIONS.md's definition, not the package's solver; loss and Pearson written out here.
-    M = truth.occupancy_by_power_series(P, pi, float(gamma))
+    M = problems.occupancy_by_power_series(P, pi, float(gamma))
     m = np.einsum("sa,sax->x", p_sa, M)
     np.testing.assert_allclose(log_ratio, np.log(M / m), atol=1e-9)
     metrics = json.loads((outputs / "metrics.json").read_text())
@@ -80,10 +81,10 @@ def test_bad_implementation_is_a_clear_error(tmp_path, capsys):
 
 
 def test_every_training_field_is_an_option_with_the_compare_default():
-    settings, config = cli.parse_args([])
-    assert config == cli.DEFAULT_TRAINING and settings == cli.CompareSettings()
+    settings, config, td_config = cli.parse_args([])
+    assert config == presets.COMPARE and settings == cli.CompareSettings() and td_config == presets.TD
     changes = {"lr": "0.01", "n_hidden": "2", "logsumexp_penalty": "0.5", "n_steps": "7", "n_threads": "None"}
-    _, config = cli.parse_args([arg for k, v in changes.items() for arg in ("--" + k.replace("_", "-"), v)])
+    _, config, _ = cli.parse_args([arg for k, v in changes.items() for arg in ("--" + k.replace("_", "-"), v)])
     assert (config.lr, config.n_hidden, config.logsumexp_penalty, config.n_steps, config.n_threads) == (
         0.01,
         2,
@@ -95,8 +96,33 @@ def test_every_training_field_is_an_option_with_the_compare_default():
     settings_names = {f.name for f in dataclasses.fields(cli.CompareSettings)}
     assert not training_names & settings_names, "a setting with two homes"
     # The names used before the command line was derived still work.
-    _, config = cli.parse_args(["--steps", "9", "--threads", "2"])
+    _, config, _ = cli.parse_args(["--steps", "9", "--threads", "2"])
     assert (config.n_steps, config.n_threads) == (9, 2)
+
+
+def test_method_td_takes_its_options_from_tdconfig():
+    """--method td: every TDConfig field is an option; the shared ones (--n-steps, ...) set the TD critic's, the MC
+    critic's keep the compare preset; an option of the other method is an error, not silently ignored."""
+    argv = ["--method", "td", "--n-steps", "2000", "--lr", "0.02", "--tau", "0.05", "--no-decay"]
+    argv += ["--goals-per-transition", "2"]
+    _, config, td_config = cli.parse_args(argv)
+    assert td_config == TDConfig(n_steps=2000, lr=0.02, tau=0.05, decay=False, goals_per_transition=2)
+    assert config.n_steps == presets.COMPARE.n_steps and config.lr == presets.COMPARE.lr
+    _, _, td_config = cli.parse_args(["--method", "td", "--batch-size", "64"])
+    assert td_config == dataclasses.replace(presets.TD, batch_size=64)
+    td_names = {f.name for f in dataclasses.fields(TDConfig)}
+    settings_names = {f.name for f in dataclasses.fields(cli.CompareSettings)}
+    assert not td_names & settings_names, "a setting with two homes"
+
+
+def test_an_option_of_the_other_method_is_refused(capsys):
+    for argv, phrase in (
+        (["--method", "td", "--hidden", "8"], "--hidden do(es) not apply to --method td"),
+        (["--tau", "0.1"], "--tau do(es) not apply to --method mc"),
+    ):
+        with pytest.raises(SystemExit):
+            cli.parse_args(argv)
+        assert phrase in capsys.readouterr().err, argv
 
 
 def test_bad_values_are_clear_errors(capsys):
