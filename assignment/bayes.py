@@ -95,21 +95,41 @@ def expected_bce(logits: np.ndarray, M: np.ndarray, p_sa: np.ndarray) -> float:
     raise NotImplementedError("Q2 expected_bce is not implemented yet: see the TODO above")
 
 
-# -- Q2.2 understanding: the plain mean over B^2 logits ------------------------------------------------------------
-def plain_mean_optimum(M: np.ndarray, p_sa: np.ndarray, batch_size: int) -> np.ndarray:
-    """The logits that minimise the expected *plain-mean* batch loss at batch size ``B``, shape ``(S, A, S)``.
+# -- Q2.2 understanding: negatives sampled from the batch, k per positive, weighted ---------------------------------
+def sampled_negatives_optimum(
+    M: np.ndarray, p_sa: np.ndarray, batch_size: int, n_negatives: int, negative_weight: float
+) -> np.ndarray:
+    """The logits that minimise the expected loss of a batch whose negatives are sampled from the batch itself,
+    shape ``(S, A, S)``.
 
-    The plain mean averages binary cross-entropy over all ``B^2`` entries of the batch matrix (``B`` positives on the
-    diagonal, ``B (B - 1)`` negatives off it) instead of weighting the classes equally. Derive the minimiser of its
-    expectation, entry by entry, and return it (``-inf`` where ``M = 0``, ``inf`` where ``m = 0 < M``).
+    A batch holds ``B = batch_size`` positive triples ``(s_i, a_i, x_i)``, drawn independently from
+    ``p_sa[s, a] M[s, a, x]``. Row ``i`` gets ``k = n_negatives`` negatives ``(s_i, a_i, x_J)``, each index ``J``
+    drawn independently and uniformly from ``{0, ..., B - 1}`` (with replacement: a row's own index can come up).
+    The batch loss is
+
+        (1 / B) sum_i [ softplus(-f(s_i, a_i, x_i)) + lambda * sum_{its k negatives J} softplus(f(s_i, a_i, x_J)) ]
+
+    with ``lambda = negative_weight``. Return the table ``f`` that minimises its expectation, entry by entry:
+    ``-inf`` where ``M[s, a, g] = 0`` (whatever ``m[g]``), finite wherever ``M[s, a, g] > 0``.
+
+    Args:
+        M: occupancy ``(S, A, S)``.
+        p_sa: distribution of the positives' ``(s, a)``, ``(S, A)``.
+        batch_size: ``B``, a positive integer.
+        n_negatives: ``k``, a positive integer.
+        negative_weight: ``lambda``, a positive finite number.
     """
     M, p_sa = check_occupancy_and_data(M, p_sa)
-    if check_count(batch_size, "batch_size") < 2:
-        raise ValueError(f"batch_size must be >= 2 (a batch needs a negative), got {batch_size}")
-    # TODO (Q2 plain_mean_optimum): write this block, then delete the raise below.
-    # Contract: float64 (S, A, S); for B = 2 the same table as log R; it must make the derivative of the expected
-    #   plain-mean loss vanish at every entry with M > 0 and m > 0.
-    # Guide: write the expected plain-mean loss per entry as a weighted sum of the two classes' losses, with the weights
-    #   a batch of B actually gives them (count the entries of each class), and set its derivative in f to zero, as for
-    #   Eq. 10. The answer is the Bayes-optimal logit moved by a constant: which one?
-    raise NotImplementedError("Q2 plain_mean_optimum is not implemented yet: see the TODO above")
+    batch_size, n_negatives = check_count(batch_size, "batch_size"), check_count(n_negatives, "n_negatives")
+    if isinstance(negative_weight, bool) or not isinstance(negative_weight, (int, float, np.integer, np.floating)):
+        raise TypeError(f"negative_weight must be a positive number, got {type(negative_weight).__name__}")
+    if not (np.isfinite(negative_weight) and negative_weight > 0):
+        raise ValueError(f"negative_weight must be a positive finite number, got {negative_weight!r}")
+    # TODO (Q2 sampled_negatives_optimum): write this block, then delete the raise below.
+    # Contract: float64 (S, A, S); -inf exactly where M = 0, finite wherever M > 0 (goals with m = 0 included); at every
+    #   entry with M > 0 the exact minimiser of the expected batch loss (relative error below 1e-9).
+    # Guide: as for Eq. 10, write the expected batch loss entry by entry as (weight of the positives) softplus(-f) +
+    #   (weight of the negatives) softplus(f), and set its derivative to zero. The positives' weight is as in Eq. 9; for
+    #   the negatives, count how many a row gets and with which weight, and ask what law the future x_J of one negative
+    #   of a row with (s, a) follows. Is it always the marginal m?
+    raise NotImplementedError("Q2 sampled_negatives_optimum is not implemented yet: see the TODO above")

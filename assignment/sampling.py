@@ -86,11 +86,11 @@ def sample_positive_pairs(
     n_trajectories, horizon = actions.shape
     # TODO (Q1 sample_positive_pairs): write this block, then delete the raise below.
     # Contract: three integer (batch_size,) arrays following the law of the docstring exactly (trajectory, offset and
-    #   anchor as stated); the same rng seed gives the same triples, another seed others; no Python loop over the batch
-    #   (a loop over redraw rounds is fine).
+    #   anchor as stated); the same rng seed gives the same triples, another seed others.
     # Guide: these are Eq. 9's positives. Draw the offsets first (with sample_future_offsets), deal with the ones that
     #   do not fit in a trajectory of T steps by redrawing them, and only then choose the trajectory and an anchor time
-    #   that leaves room for each offset. Think about why clipping t + Delta at T would be wrong.
+    #   that leaves room for each offset. Think about why clipping t + Delta at T would be wrong. Vectorise: no Python
+    #   loop over the batch (a loop over redraw rounds is fine).
     raise NotImplementedError("Q1 sample_positive_pairs is not implemented yet: see the TODO above")
 
 
@@ -144,10 +144,11 @@ def monte_carlo_occupancy(
     # Contract: float (S, A, S), rows summing to 1: an estimate by simulation, not the exact M. The n_samples futures of
     #   each (s, a) are independent draws from M[s, a], so with n_samples = 1 every row is one-hot and, across seeds,
     #   each entry spreads with variance M (1 - M) / n around the exact M. The same rng seed gives the same estimate,
-    #   another seed another. A loop over time steps is fine, one over samples is not.
+    #   another seed another.
     # Guide: Eq. 5 by simulation: run S * A * n_samples chains side by side, each with its own offset. The first step
     #   follows the chosen action, the later ones the policy's state-to-state kernel. Advance only the chains whose
-    #   offset is not used up, then count where the chains ended per (s, a).
+    #   offset is not used up, then count where the chains ended per (s, a). A loop over time steps is fine, one over
+    #   samples is not.
     raise NotImplementedError("Q1 monte_carlo_occupancy is not implemented yet: see the TODO above")
 
 

@@ -113,25 +113,50 @@ def expected_bce(logits: np.ndarray, M: np.ndarray, p_sa: np.ndarray) -> float:
     # END SOLUTION
 
 
-# -- Q2.2 understanding: the plain mean over B^2 logits ------------------------------------------------------------
-def plain_mean_optimum(M: np.ndarray, p_sa: np.ndarray, batch_size: int) -> np.ndarray:
-    """The logits that minimise the expected *plain-mean* batch loss at batch size ``B``, shape ``(S, A, S)``.
+# -- Q2.2 understanding: negatives sampled from the batch, k per positive, weighted ---------------------------------
+def sampled_negatives_optimum(
+    M: np.ndarray, p_sa: np.ndarray, batch_size: int, n_negatives: int, negative_weight: float
+) -> np.ndarray:
+    """The logits that minimise the expected loss of a batch whose negatives are sampled from the batch itself,
+    shape ``(S, A, S)``.
 
-    The plain mean averages binary cross-entropy over all ``B^2`` entries of the batch matrix (``B`` positives on the
-    diagonal, ``B (B - 1)`` negatives off it) instead of weighting the classes equally. Derive the minimiser of its
-    expectation, entry by entry, and return it (``-inf`` where ``M = 0``, ``inf`` where ``m = 0 < M``).
+    A batch holds ``B = batch_size`` positive triples ``(s_i, a_i, x_i)``, drawn independently from
+    ``p_sa[s, a] M[s, a, x]``. Row ``i`` gets ``k = n_negatives`` negatives ``(s_i, a_i, x_J)``, each index ``J``
+    drawn independently and uniformly from ``{0, ..., B - 1}`` (with replacement: a row's own index can come up).
+    The batch loss is
+
+        (1 / B) sum_i [ softplus(-f(s_i, a_i, x_i)) + lambda * sum_{its k negatives J} softplus(f(s_i, a_i, x_J)) ]
+
+    with ``lambda = negative_weight``. Return the table ``f`` that minimises its expectation, entry by entry:
+    ``-inf`` where ``M[s, a, g] = 0`` (whatever ``m[g]``), finite wherever ``M[s, a, g] > 0``.
+
+    Args:
+        M: occupancy ``(S, A, S)``.
+        p_sa: distribution of the positives' ``(s, a)``, ``(S, A)``.
+        batch_size: ``B``, a positive integer.
+        n_negatives: ``k``, a positive integer.
+        negative_weight: ``lambda``, a positive finite number.
     """
     M, p_sa = check_occupancy_and_data(M, p_sa)
-    if check_count(batch_size, "batch_size") < 2:
-        raise ValueError(f"batch_size must be >= 2 (a batch needs a negative), got {batch_size}")
+    batch_size, n_negatives = check_count(batch_size, "batch_size"), check_count(n_negatives, "n_negatives")
+    if isinstance(negative_weight, bool) or not isinstance(negative_weight, (int, float, np.integer, np.floating)):
+        raise TypeError(f"negative_weight must be a positive number, got {type(negative_weight).__name__}")
+    if not (np.isfinite(negative_weight) and negative_weight > 0):
+        raise ValueError(f"negative_weight must be a positive finite number, got {negative_weight!r}")
     # BEGIN SOLUTION
-    # contract: float64 (S, A, S); for B = 2 the same table as log R; it must make the derivative of the expected
-    # contract: plain-mean loss vanish at every entry with M > 0 and m > 0.
-    # guided: write the expected plain-mean loss per entry as a weighted sum of the two classes' losses, with the
-    # guided: weights a batch of B actually gives them (count the entries of each class), and set its derivative in
-    # guided: f to zero, as for Eq. 10. The answer is the Bayes-optimal logit moved by a constant: which one?
-    # full: the weights are 1 / B (positives) and (B - 1) / B (negatives), so sigmoid(f) = M / (M + (B - 1) m) and
-    # full: f = log R - log(B - 1), with log R = log(density_ratio(M, p_sa)).
-    with np.errstate(divide="ignore"):
-        return np.log(density_ratio(M, p_sa)) - np.log(batch_size - 1)
+    # contract: float64 (S, A, S); -inf exactly where M = 0, finite wherever M > 0 (goals with m = 0 included); at
+    # contract: every entry with M > 0 the exact minimiser of the expected batch loss (relative error below 1e-9).
+    # guided: as for Eq. 10, write the expected batch loss entry by entry as (weight of the positives) softplus(-f) +
+    # guided: (weight of the negatives) softplus(f), and set its derivative to zero. The positives' weight is as in
+    # guided: Eq. 9; for the negatives, count how many a row gets and with which weight, and ask what law the future
+    # guided: x_J of one negative of a row with (s, a) follows. Is it always the marginal m?
+    # full: per (s, a, g) the expected loss is p_sa (M softplus(-f) + lambda k q softplus(f)), where q[s, a, g] is the
+    # full: probability that one negative's future is g given the row's (s, a): condition on whether J is the row's
+    # full: own index. Then f = log M - log(lambda k q) where M > 0, and -inf elsewhere.
+    m = future_marginal(M, p_sa)[None, None, :]
+    negatives = M / batch_size + (1.0 - 1.0 / batch_size) * m  # law of x_J given the row's (s, a): own index or not
+    logits = np.full(M.shape, -np.inf)
+    live = M > 0  # the negatives' law is positive there too (it holds M / B), so both logs are finite
+    logits[live] = np.log(M[live]) - np.log(negative_weight * n_negatives * negatives[live])
+    return logits
     # END SOLUTION

@@ -87,11 +87,11 @@ def sample_positive_pairs(
     n_trajectories, horizon = actions.shape
     # BEGIN SOLUTION
     # contract: three integer (batch_size,) arrays following the law of the docstring exactly (trajectory, offset
-    # contract: and anchor as stated); the same rng seed gives the same triples, another seed others; no Python loop
-    # contract: over the batch (a loop over redraw rounds is fine).
+    # contract: and anchor as stated); the same rng seed gives the same triples, another seed others.
     # guided: these are Eq. 9's positives. Draw the offsets first (with sample_future_offsets), deal with the ones
     # guided: that do not fit in a trajectory of T steps by redrawing them, and only then choose the trajectory and an
     # guided: anchor time that leaves room for each offset. Think about why clipping t + Delta at T would be wrong.
+    # guided: Vectorise: no Python loop over the batch (a loop over redraw rounds is fine).
     # full: offsets = sample_future_offsets(gamma, batch_size, rng); while (offsets > T).any(): redraw those entries;
     # full: i = rng.integers(n, size=batch_size); t = rng.integers(0, T - offsets + 1); return states[i, t],
     # full: actions[i, t], states[i, t + offsets].
@@ -163,10 +163,11 @@ def monte_carlo_occupancy(
     # contract: float (S, A, S), rows summing to 1: an estimate by simulation, not the exact M. The n_samples futures
     # contract: of each (s, a) are independent draws from M[s, a], so with n_samples = 1 every row is one-hot and,
     # contract: across seeds, each entry spreads with variance M (1 - M) / n around the exact M. The same rng seed
-    # contract: gives the same estimate, another seed another. A loop over time steps is fine, one over samples is not.
+    # contract: gives the same estimate, another seed another.
     # guided: Eq. 5 by simulation: run S * A * n_samples chains side by side, each with its own offset. The first
     # guided: step follows the chosen action, the later ones the policy's state-to-state kernel. Advance only the
-    # guided: chains whose offset is not used up, then count where the chains ended per (s, a).
+    # guided: chains whose offset is not used up, then count where the chains ended per (s, a). A loop over time
+    # guided: steps is fine, one over samples is not.
     # full: pair = np.repeat(np.arange(S * A), n); remaining = sample_future_offsets(gamma, pair.size, rng); sample
     # full: each next state by comparing one rng.random() per chain with the cumulative sums of its row (P[s, a]
     # full: first, then P_pi = einsum("sa,sax->sx", pi, P)); finally np.bincount(pair * S + current) / n.

@@ -1,111 +1,154 @@
-"""Q2 hidden tests: futures the data never reaches (m[g] = 0)."""
+"""Q2 hidden tests: another goal the data never reaches (m[g] = 0), and the exact optimum of the batch loss with
+negatives sampled from the batch (the understanding part: notes 02 section 2.4 derives the plain mean over B^2
+logits and the optimum for fixed class weights with negatives from the marginal, not negatives drawn from the batch
+itself)."""
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
+import problems
 import pytest
 
 from crl_autograder import feedback as fb
-from crl_autograder import problems
 
 pytestmark = [pytest.mark.question("q2"), pytest.mark.hidden]
 
 
-@pytest.mark.points(2)
-def test_q2_ratio_and_classifier_where_marginal_is_zero(student):
-    """Goals no data pair can reach have m[g] = 0: R is 0 where M is 0 and inf where M > 0; C* stays finite."""
-    S, A, gamma = 5, 2, 0.8
-    P = problems.random_mdp(S, A, seed=31)
-    # State 4 is reachable only by action 1 of state 3; p_sa never uses (3, 1), and no other state leads to 4.
-    P[:, :, 4] = 0.0
-    P[3, 1] = 0.0
-    P[3, 1, 4] = 1.0
-    P[4] = np.eye(S)[[0, 1]]
-    P /= P.sum(-1, keepdims=True)
-    pi = np.zeros((S, A))
-    pi[:, 0] = 1.0
-    M = problems.occupancy(P, pi, gamma)
-    M = np.where(M < 1e-13, 0.0, M)  # exact zeros where the linear solve leaves rounding dust
-    M /= M.sum(-1, keepdims=True)
-    p_sa = np.full((S, A), 1.0)
-    p_sa[3, 1] = 0.0
-    p_sa[4] = 0.0
-    p_sa /= p_sa.sum()
-    m, _ = problems.ratio_by_definition(M, p_sa)
-    assert m[4] == 0.0 and M[3, 1, 4] > 0  # the construction itself (grader-side)
-    inputs = "a 5-state MDP whose state 4 only (s=3, a=1) reaches, with p_sa[3, 1] = 0 (so m[4] = 0)"
-    shown = "density_ratio(M, p_sa)"
-    R = student.call("density_ratio", M, p_sa, shown=shown)
-    R = fb.array(R, checked=shown, name="R", shape=M.shape, inputs=inputs, finite=False)
-    if np.any(np.isnan(R)):
-        bad = tuple(int(i) for i in np.argwhere(np.isnan(R))[0])
-        raise fb.fail(
-            shown,
-            inputs=inputs,
-            expected="no NaN: R = 0 where M = 0 and m = 0, inf where M > 0 = m",
-            got=f"NaN at {bad}",
-            hint="0 / 0 is NaN in numpy: use np.divide(..., where=m > 0) and set the rest",
-        )
-    want = np.zeros_like(M)
-    ok = m > 0
-    want[:, :, ok] = M[:, :, ok] / m[ok]
-    want[:, :, ~ok] = np.where(M[:, :, ~ok] > 0, np.inf, 0.0)
-    if not np.array_equal(np.isinf(R), np.isinf(want)):
-        raise fb.fail(
-            shown,
-            inputs=inputs,
-            expected="R[3, 1, 4] = inf (M > 0, m = 0) and 0 for the others of goal 4",
-            got=f"R[:, :, 4] = {np.round(R[:, :, 4], 4).tolist()}",
-        )
-    fin = np.isfinite(want)
-    fb.close(R[fin], want[fin], checked=shown, name="R (finite entries)", inputs=inputs, atol=1e-10, rtol=1e-8)
-    shown = "bayes_optimal_classifier(M, p_sa)"
-    C = fb.array(
-        student.call("bayes_optimal_classifier", M, p_sa, shown=shown),
-        checked=shown,
-        name="C",
-        shape=M.shape,
-        inputs=inputs,
-        hint="compute M / (M + m) and put 0 where M + m = 0",
-    )
-    total = M + m[None, None, :]
-    wantC = np.divide(M, total, out=np.zeros_like(M), where=total > 0)
-    fb.close(
-        C,
-        wantC,
-        checked=shown,
-        name="C",
-        labels=("s", "a", "g"),
-        atol=1e-10,
-        rtol=1e-8,
-        inputs=inputs,
-        hint="C* = M / (M + m) is 1 where m = 0 < M and 0 where both are 0",
-    )
+def _visible():
+    return problems.visible_test_module(__file__, "test_q2_bayes")
+
+
+def _random_problem(S: int, A: int, gamma: float, seed: int):
+    P = problems.random_mdp(S, A, seed=seed, zeros=0.4)
+    M = problems.occupancy(P, problems.random_policy(S, A, seed=seed + 1), gamma)
+    p_sa = np.random.default_rng(seed + 2).dirichlet(np.ones(S * A) * 0.5).reshape(S, A)
+    return M, p_sa
+
+
+_M6, _P6 = _random_problem(6, 3, 0.85, seed=71)
+_M5, _P5 = _visible().unreached_goal_problem(seed=41)[:2]
+
+#: The graded inputs of the understanding part (positional arguments); the leak test looks for their reference
+#: values in every shipped text.
+UNDERSTANDING_CASES: dict[str, list[tuple]] = {
+    "sampled_negatives_optimum": [
+        (_M6, _P6, 16, 4, 0.25),
+        (_M6, _P6, 2, 1, 1.0),
+        (_M6, _P6, 256, 255, 1.0),
+        (_M5, _P5, 5, 2, 3.0),
+    ]
+}
+
+
+def negatives_optimum_by_weights(M, p_sa, B: int, k: int, lam: float) -> np.ndarray:
+    """The minimiser of the expected batch loss per entry: ``sigmoid(f) = w_pos / (w_pos + w_neg)`` with the weights
+    the batch gives the entry: ``w_pos = p_sa M`` and ``w_neg = p_sa lambda k (M / B + (B - 1) / B m)`` (a negative's
+    index is the row's own with probability 1 / B). Returned as the logit ``log w_pos - log w_neg``."""
+    m = np.einsum("sa,sag->g", p_sa, M)
+    own = 1.0 / B
+    w_neg = lam * k * (own * M + (1.0 - own) * m[None, None, :])
+    f = np.full(M.shape, -np.inf)
+    live = M > 0
+    f[live] = np.log(M[live]) - np.log(w_neg[live])
+    return f
 
 
 @pytest.mark.points(1)
-def test_q2_plain_mean_optimum_batch_of_two(student):
-    """With B = 2 the plain mean weighs one positive and one negative per row pair equally: the optimum is log R."""
-    S, A, gamma = 5, 2, 0.8
-    P = problems.random_mdp(S, A, seed=61)
-    M = problems.occupancy(P, problems.random_policy(S, A, seed=62), gamma)
-    p_sa = np.full((S, A), 1.0 / (S * A))
-    _, R = problems.ratio_by_definition(M, p_sa)
-    shown = "plain_mean_optimum(M, p_sa, batch_size=2) on a random MDP (S=5, A=2, seed 61)"
-    got = fb.array(
-        student.call("plain_mean_optimum", M, p_sa, 2, shown=shown),
-        checked=shown,
-        name="logits",
-        shape=M.shape,
-        finite=False,
-    )
-    fb.close(
-        got,
-        np.log(R),
-        checked=shown,
-        name="logits",
-        labels=("s", "a", "g"),
-        atol=1e-9,
-        rtol=1e-9,
-        hint="the shift is -log(B - 1), which is 0 for B = 2",
-    )
+def test_q2_ratio_and_classifier_where_marginal_is_zero(student):
+    """Another MDP with a goal no data pair reaches (m[g] = 0): R is 0 where M is 0 and inf where M > 0; C* is 1 and
+    0 there, never NaN."""
+    visible = _visible()
+    M, p_sa, m, inputs = visible.unreached_goal_problem(seed=41)
+    visible.check_ratio(student, M, p_sa, problems.ratio_by_definition(M, p_sa)[1], inputs + " (seed 41)")
+    visible.check_classifier(student, M, p_sa, m, inputs + " (seed 41)")
+
+
+@pytest.mark.points(2)
+def test_q2_sampled_negatives_optimum_values(student):
+    """sampled_negatives_optimum on the graded inputs: the exact minimiser (relative error 1e-9)."""
+    for M, p_sa, B, k, lam in UNDERSTANDING_CASES["sampled_negatives_optimum"]:
+        inputs = f"an MDP with S={M.shape[0]}, A={M.shape[1]}; B={B}, k={k}, lambda={lam}"
+        got = _visible()._negatives_optimum(student, M, p_sa, B, k, lam, inputs)
+        want = negatives_optimum_by_weights(M, p_sa, B, k, lam)
+        if not np.array_equal(np.isneginf(got), np.isneginf(want)):
+            raise fb.fail(
+                f"sampled_negatives_optimum(M, p_sa, {B}, {k}, {lam})",
+                inputs=inputs,
+                expected="-inf exactly where M = 0",
+                got=f"{int(np.sum(np.isneginf(got) != np.isneginf(want)))} entries that disagree",
+            )
+        live = np.isfinite(want)
+        if not np.allclose(got[live], want[live], rtol=1e-9, atol=1e-9):
+            with np.errstate(divide="ignore"):
+                marginal_only = np.log(problems.ratio_by_definition(M, p_sa)[1]) - np.log(lam * k)
+            fin = live & np.isfinite(marginal_only)
+            hint = (
+                "you returned the optimum for negatives drawn from the marginal m; here each negative's index is drawn "
+                "from the whole batch: what law does that negative's future follow, given the row's (s, a)?"
+                if np.allclose(got[fin], marginal_only[fin], rtol=1e-9, atol=1e-9)
+                else "write the expected loss of one entry as (weight of the positives) softplus(-f) + (weight of the "
+                "negatives) softplus(f), with the weights this batch gives them, and set its derivative to zero"
+            )
+            fb.close(
+                got[live],
+                want[live],
+                checked=f"sampled_negatives_optimum(M, p_sa, {B}, {k}, {lam}) (entries with M > 0)",
+                name="logits",
+                atol=1e-9,
+                rtol=1e-9,
+                inputs=inputs,
+                hint=hint,
+                expected_from="the minimiser of the expected batch loss, entry by entry",
+            )
+
+
+def brute_force_gradient(logits, M, p_sa, B: int, k: int, lam: float) -> np.ndarray:
+    """The gradient of the expected batch loss by enumerating every batch of positives and every choice of negative
+    indices (no formula for the negatives' law): feasible for a 2-state, 1-action problem and B, k <= 2."""
+    joint = (p_sa[:, :, None] * M).ravel()
+    outcome = [np.unravel_index(o, M.shape) for o in range(joint.size)]
+    sig = 1.0 / (1.0 + np.exp(-logits))
+    grad = np.zeros_like(M)
+    for batch in itertools.product(range(joint.size), repeat=B):
+        p_batch = float(np.prod(joint[list(batch)]))
+        if p_batch == 0.0:
+            continue
+        for J in itertools.product(range(B), repeat=B * k):
+            p = p_batch / B ** (B * k)
+            for i in range(B):
+                s, a, x = outcome[batch[i]]
+                grad[s, a, x] -= p * (1 - sig[s, a, x]) / B
+                for j in J[i * k : (i + 1) * k]:
+                    g = outcome[batch[j]][2]
+                    grad[s, a, g] += p * lam * sig[s, a, g] / B
+    return grad
+
+
+@pytest.mark.points(1)
+def test_q2_sampled_negatives_optimum_by_enumeration(student):
+    """On a 2-state, 1-action problem the gradient of the expected batch loss, by enumerating every batch and every
+    choice of negatives, vanishes at the student's logits."""
+    M = np.array([[[0.7, 0.3]], [[0.4, 0.6]]])
+    p_sa = np.array([[0.3], [0.7]])
+    inputs = "S=2, A=1, M = [[0.7, 0.3]], [[0.4, 0.6]]], p_sa = [0.3, 0.7]"
+    for B, k, lam in ((2, 1, 1.0), (2, 2, 0.5), (3, 1, 2.0)):
+        got = _visible()._negatives_optimum(student, M, p_sa, B, k, lam, inputs)
+        if not np.all(np.isfinite(got)):
+            raise fb.fail(
+                f"sampled_negatives_optimum(M, p_sa, {B}, {k}, {lam})",
+                inputs=inputs,
+                expected="finite logits (M > 0 everywhere)",
+                got=str(np.round(got, 4).ravel().tolist()),
+            )
+        grad = brute_force_gradient(got, M, p_sa, B, k, lam)
+        if np.abs(grad).max() > 1e-10:
+            raise fb.fail(
+                f"sampled_negatives_optimum(M, p_sa, {B}, {k}, {lam})",
+                inputs=inputs,
+                expected="logits at which the expected batch loss (every batch and every choice of negatives "
+                "enumerated) has zero gradient",
+                got=f"a gradient of size {np.abs(grad).max():.3g}",
+                hint="a negative's index is drawn from all B rows of the batch, the row's own included",
+            )
