@@ -68,8 +68,8 @@ QUESTIONS: tuple[Question, ...] = (
         "bayes",
         15,
         "`R = M / m`, `C* = R / (1 + R)`, the exact expected loss",
-        ("future_marginal", "density_ratio", "bayes_optimal_classifier", "expected_bce", "plain_mean_optimum"),
-        understanding=("plain_mean_optimum",),
+        ("future_marginal", "density_ratio", "bayes_optimal_classifier", "expected_bce", "sampled_negatives_optimum"),
+        understanding=("sampled_negatives_optimum",),
         minutes=40,
     ),
     Question(
