@@ -472,3 +472,107 @@ def probe_td_train(mod: StudentModule, dataset: dict, gamma: float, kind: str, o
 
 PROBES.update({"td_loss": probe_td_loss, "td_train": probe_td_train})
 # ---- end Q7 ----
+
+
+# ---- Q3, Q4 ---- (contract clauses the generic probes cannot reach; owned by the Q3/Q4 engineer)
+def probe_critic_batches(
+    mod: StudentModule, parametrisation: str, seed: int, pairs: dict, goals: np.ndarray, long_size: int
+) -> dict:
+    """A seeded ``Critic(7, 3)``: ``pairwise`` of ``B`` pairs against ``B' != B`` goals, ``forward`` on each of those
+    ``B B'`` combinations (row-major, to compare), and ``forward`` alone on ``long_size`` aligned triples drawn here
+    (a ``(B, B)`` temporary at that size exceeds the worker's memory limit)."""
+    import torch
+
+    torch.set_num_threads(1)
+    torch.manual_seed(seed)
+    critic = _call(mod.function("Critic"), mod.directory, 7, 3, parametrisation=parametrisation, repr_dim=8, hidden=16)
+    s, a = (torch.as_tensor(np.asarray(pairs[k], dtype=np.int64)) for k in ("states", "actions"))
+    g = torch.as_tensor(np.asarray(goals, dtype=np.int64))
+    B, B2 = len(s), len(g)
+    own = np.random.default_rng(seed)
+    long = [torch.as_tensor(own.integers(n, size=int(long_size))) for n in (7, 3, 7)]
+    with torch.no_grad():
+        return {
+            "pairwise": _attempt(lambda: critic.pairwise(s, a, g), mod.directory),
+            "forward": _attempt(
+                lambda: critic(s.repeat_interleave(B2), a.repeat_interleave(B2), g.repeat(B)), mod.directory
+            ),
+            "long": _attempt(lambda: critic(*long), mod.directory),
+        }
+
+
+def probe_step_loss_name(mod: StudentModule, name: str) -> dict:
+    """``contrastive_step_loss`` called with loss name ``name`` (the config itself is valid, ``binary_nce``): the
+    type and message of what it raised, or what it returned."""
+    import torch
+
+    from scaffolding.config import resolve_config
+
+    torch.set_num_threads(1)
+    torch.manual_seed(0)
+    critic = _call(mod.function("Critic"), mod.directory, 7, 3, parametrisation="inner_product", repr_dim=8, hidden=16)
+    s, a, g = (torch.as_tensor(v) for v in ([0, 1, 2, 3], [0, 1, 2, 0], [4, 5, 6, 0]))
+    config = resolve_config("inner_product", "fast", loss="binary_nce")
+    try:
+        result = mod.function("contrastive_step_loss")(critic, s, a, g, name, config)
+    except BaseException as err:  # noqa: BLE001 - what the student raised is the answer
+        return {"raised": type(err).__name__, "message": str(err)[:500]}
+    return {"returned": plain(result)}
+
+
+#: A ``numpy.random.Generator`` (same stream as ``default_rng(seed)``) that counts the calls to its sampling methods,
+#: so a test can tell a loop over time steps from a loop over rollouts. The student's code calls its methods, and the
+#: delegation guard refuses calls from student code into functions defined in ``crl_autograder/`` files; the class
+#: computes no answer, so it is compiled under a file name of its own, outside the guard's truth folders.
+_COUNTING_GENERATOR = """
+import numpy as np
+
+
+class CountingGenerator(np.random.Generator):
+    SAMPLERS = frozenset(
+        {"random", "integers", "choice", "uniform", "normal", "standard_normal", "multinomial", "binomial", "geometric"}
+    )
+
+    def __init__(self, seed):
+        super().__init__(np.random.PCG64(seed))
+        self.draw_calls = 0
+
+    def __getattribute__(self, name):
+        if name in CountingGenerator.SAMPLERS:
+            object.__setattr__(self, "draw_calls", object.__getattribute__(self, "draw_calls") + 1)
+        return super().__getattribute__(name)
+"""
+
+
+def _counting_generator(seed: int) -> Any:
+    namespace: dict = {}
+    exec(compile(_COUNTING_GENERATOR, "<grader: counting generator>", "exec"), namespace)  # noqa: S102 - our own text
+    return namespace["CountingGenerator"](seed)
+
+
+def probe_rollout_draws(
+    mod: StudentModule,
+    P: np.ndarray,
+    actions: np.ndarray,
+    starts: np.ndarray,
+    goals: np.ndarray,
+    horizon: int,
+    seed: int,
+) -> dict:
+    """``rollout_goal_reaching`` with a counting generator: its outcome and how many sampling calls it made."""
+    rng = _counting_generator(int(seed))
+    fn = mod.function("rollout_goal_reaching")
+    out = _call(
+        fn, mod.directory, np.asarray(P), np.asarray(actions), np.asarray(starts), np.asarray(goals), horizon, rng
+    )
+    return {"reached": plain(out), "draw_calls": int(rng.draw_calls)}
+
+
+PROBES.update(
+    {
+        "critic_batches": probe_critic_batches,
+        "step_loss_name": probe_step_loss_name,
+        "rollout_draws": probe_rollout_draws,
+    }
+)
+# ---- end Q3, Q4 ----

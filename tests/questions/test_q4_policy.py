@@ -9,10 +9,10 @@ too many or too few changes the answer); for the hidden test, ``gridworlds.exact
 from __future__ import annotations
 
 import numpy as np
+import problems
 import pytest
 
 from crl_autograder import feedback as fb
-from crl_autograder import problems
 from crl_autograder.sandbox import rng
 from gridworlds import exact
 
@@ -27,7 +27,7 @@ def _greedy(student, values: np.ndarray, shown: str, **kw) -> np.ndarray:
     return fb.array(out, checked=shown, name="actions", shape=(S, G), kind="i", hint=hint)
 
 
-@pytest.mark.points(3)
+@pytest.mark.points(2)
 def test_q4_greedy_policy_is_argmax_over_actions(student):
     """greedy_policy(values) [s, g] = argmax_a values[s, a, g] on a random (S, A, G) table."""
     values = np.random.default_rng(51).normal(size=(6, 4, 6))
@@ -43,7 +43,7 @@ def test_q4_greedy_policy_is_argmax_over_actions(student):
     )
 
 
-@pytest.mark.points(2)
+@pytest.mark.points(1)
 def test_q4_greedy_policy_ties_go_to_lowest_action(student):
     """Exact ties go to the lowest action index."""
     values = np.random.default_rng(52).integers(0, 3, size=(5, 5, 5)).astype(float)
@@ -59,7 +59,7 @@ def test_q4_greedy_policy_ties_go_to_lowest_action(student):
     )
 
 
-@pytest.mark.points(2)
+@pytest.mark.points(1)
 def test_q4_greedy_policy_tie_tolerance(student):
     """With tie_tolerance, actions within the tolerance of the best count as tied (lowest index wins)."""
     values = np.zeros((2, 3, 2))
@@ -79,6 +79,33 @@ def test_q4_greedy_policy_tie_tolerance(student):
         inputs="values[0, :, 0] = [1, 1 + 1e-12, 0.5], values[0, :, 1] = [0.2, 0.9, 0.901], "
         "values[1, :, 1] = [-1, -1 - 1e-12, -1 + 1e-12]",
         hint="an action is tied when its value is >= max - tie_tolerance; take the first tied action",
+    )
+
+
+@pytest.mark.points(1)
+def test_q4_greedy_policy_infinite_values(student):
+    """+-inf entries are values like any other: +inf is the best, a column of -inf is a tie of all actions."""
+    values = np.zeros((2, 4, 3))
+    values[0, :, 0] = [0.5, -np.inf, np.inf, 2.0]  # +inf is the best
+    values[0, :, 1] = [-np.inf, -np.inf, -np.inf, -np.inf]  # all tied: the lowest index
+    values[0, :, 2] = [-np.inf, 1.0, np.inf, np.inf]  # two +inf: the first
+    values[1, :, 0] = [-np.inf, -3.0, -np.inf, -2.0]
+    values[1, :, 1] = [np.inf, 0.0, 0.0, 0.0]
+    values[1, :, 2] = [-np.inf, -np.inf, 7.0, -np.inf]
+    want = np.array([[2, 0, 2], [3, 0, 2]])
+    shown = "greedy_policy(values, tie_tolerance=1e-9) for a (2, 4, 3) table with +-inf entries (log ratios of M = 0)"
+    got = _greedy(student, values, shown, tie_tolerance=1e-9)
+    fb.equal(
+        got,
+        want,
+        checked=shown,
+        name="actions",
+        labels=("s", "g"),
+        inputs="values[0, :, 0] = [0.5, -inf, inf, 2], values[0, :, 1] = [-inf] * 4, values[0, :, 2] = "
+        "[-inf, 1, inf, inf], values[1, :, 0] = [-inf, -3, -inf, -2], values[1, :, 1] = [inf, 0, 0, 0], "
+        "values[1, :, 2] = [-inf, -inf, 7, -inf]",
+        hint="+-inf entries must work: a difference such as inf - inf is nan and compares False; compare each value "
+        "with (best - tie_tolerance) instead of subtracting the best",
     )
 
 
@@ -130,12 +157,44 @@ def _check_rollouts(student, slip: float, horizon: int, reps: int, seed: int, op
         )
 
 
-@pytest.mark.points(3)
+@pytest.mark.points(2)
 def test_q4_rollouts_reach_goals_at_the_exact_rate(student):
     """rollout_goal_reaching succeeds as often as the exact reaching probability (including start = goal pairs),
     with slippery moves, and exactly as often as reachability says without them."""
     _check_rollouts(student, slip=0.3, horizon=4, reps=400, seed=53)
     _check_rollouts(student, slip=0.0, horizon=2, reps=5, seed=55, optimal=True)
+
+
+@pytest.mark.points(1)
+def test_q4_rollouts_are_deterministic_in_rng(student):
+    """The same generator seed gives the same outcomes; another seed gives other outcomes (no hidden randomness)."""
+    _, P = problems.grid("open", 3, 0.3)
+    S = P.shape[0]
+    actions = np.random.default_rng(57).integers(0, 5, size=(S, S))
+    starts, goals = np.meshgrid(np.arange(S), np.arange(S), indexing="ij")
+    starts, goals = np.repeat(starts.ravel(), 20), np.repeat(goals.ravel(), 20)
+    runs = {}
+    for seed in (7, 7, 8):
+        shown = f"rollout_goal_reaching(P, actions, starts, goals, horizon=3, rng=np.random.default_rng({seed}))"
+        out = student.call("rollout_goal_reaching", P, actions, starts, goals, 3, rng(seed), shown=shown)
+        runs.setdefault(seed, []).append(fb.array(out, checked=shown, name="reached", shape=starts.shape, kind="b"))
+    inputs = "3x3 open grid with slip 0.3, a random action table (seed 57), 20 rollouts per (start, goal)"
+    if not np.array_equal(runs[7][0], runs[7][1]):
+        raise fb.fail(
+            "rollout_goal_reaching called twice with np.random.default_rng(7)",
+            inputs=inputs,
+            expected="the same outcomes both times",
+            got=f"{int(np.sum(runs[7][0] != runs[7][1]))} of {starts.size} outcomes differ",
+            hint="draw every random number from the rng argument (no np.random.* global state, no new generator)",
+        )
+    if np.array_equal(runs[7][0], runs[8][0]):
+        raise fb.fail(
+            "rollout_goal_reaching with np.random.default_rng(7) and with np.random.default_rng(8)",
+            inputs=inputs,
+            expected="different outcomes for different generators (some of the 1620 slippery rollouts differ)",
+            got="identical outcomes",
+            hint="draw every random number from the rng argument, not from a generator seeded inside the function",
+        )
 
 
 def _ratio_step_problem(seed: int):
@@ -197,7 +256,7 @@ def _collect(student, actions: np.ndarray, epsilon: float, seed: int, n: int = 3
     return shown, states, acts, goals
 
 
-@pytest.mark.points(2)
+@pytest.mark.points(1)
 def test_q4_collect_follows_the_exploring_policy(student):
     """The collected actions follow (1 - eps) greedy + eps uniform for each trajectory's commanded goal."""
     S, A, eps = 9, 5, 0.3
@@ -232,6 +291,14 @@ def test_q4_collect_follows_the_exploring_policy(student):
             got="different data",
             hint="pass seed on to gridworlds.collect_trajectories",
         )
+    other_shown, other_states, other_acts, _ = _collect(student, actions, eps, seed=4)
+    if np.array_equal(other_states, states) and np.array_equal(other_acts, acts):
+        raise fb.fail(
+            f"{shown} and {other_shown}",
+            expected="different datasets for different seeds",
+            got="the same data for seed 3 and seed 4",
+            hint="pass the seed argument on to gridworlds.collect_trajectories (another seed, another dataset)",
+        )
 
 
 def _shortest_paths(P: np.ndarray) -> np.ndarray:
@@ -247,25 +314,113 @@ def _shortest_paths(P: np.ndarray) -> np.ndarray:
     return dist
 
 
+#: Two rooms with no door between them (slip 0): goals in the other room cannot be reached, distance inf.
+TWO_ROOMS = ["#######", "#..#..#", "#..#.##", "#######"]
+
+
 @pytest.mark.points(1)
 def test_q4_deterministic_goal_values_match_exact(student):
-    """deterministic_goal_values(distances, gamma) equals gridworlds.exact.optimal_goal_values on the slip-free maze."""
-    _, P = problems.grid("maze", None, 0.0)
-    gamma = 0.9
-    dist = _shortest_paths(P)
-    shown = "deterministic_goal_values(shortest-path distances of the maze (slip 0), gamma=0.9)"
-    got = fb.array(
-        student.call("deterministic_goal_values", dist, gamma, shown=shown), checked=shown, name="V", shape=dist.shape
+    """deterministic_goal_values(distances, gamma) equals gridworlds.exact.optimal_goal_values on the slip-free maze
+    and on two rooms without a door (unreachable goals: distance inf, value 0)."""
+    import gridworlds
+
+    cases = (
+        ("the maze (slip 0)", problems.grid("maze", None, 0.0)[1], 0.9),
+        ("two rooms without a door (slip 0): the goals in the other room are unreachable, distance inf", None, 0.8),
     )
-    fb.close(
-        got,
-        exact.optimal_goal_values(P, gamma),
-        checked=shown,
-        name="V",
-        labels=("s", "g"),
-        atol=1e-8,
-        rtol=1e-8,
-        expected_from="gridworlds.exact.optimal_goal_values",
-        hint="the occupancy counts next states from t = 1: the goal is first reached after d moves and then kept "
-        "by staying; check s = g (d = 0) and neighbours (d = 1) separately",
-    )
+    for where, P, gamma in cases:
+        if P is None:
+            P = np.asarray(gridworlds.make(TWO_ROOMS, slip=0.0).unwrapped.P, dtype=np.float64)
+        dist = _shortest_paths(P)
+        shown = f"deterministic_goal_values(shortest-path distances of {where}, gamma={gamma})"
+        got = fb.array(
+            student.call("deterministic_goal_values", dist, gamma, shown=shown),
+            checked=shown,
+            name="V",
+            shape=dist.shape,
+        )
+        fb.close(
+            got,
+            exact.optimal_goal_values(P, gamma),
+            checked=shown,
+            name="V",
+            labels=("s", "g"),
+            atol=1e-8,
+            rtol=1e-8,
+            expected_from="gridworlds.exact.optimal_goal_values",
+            hint="the occupancy counts next states from t = 1: the goal is first reached after d moves and then kept "
+            "by staying; check s = g (d = 0), neighbours (d = 1) and unreachable goals (d = inf) separately",
+        )
+
+
+#: The construction's thresholds (its contract): the first step must miss the optimum by more than GAP somewhere,
+#: the second must reach it everywhere within OPTIMAL.
+GAP, OPTIMAL = 0.2, 1e-9
+
+
+def improvement_steps(P: np.ndarray, gamma: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(pi_1, pi_2)``: greedy on the uniform policy's occupancy, then greedy on each goal's own occupancy column
+    (``gridworlds.exact``'s tie rule), both ``(S, G)``."""
+    S, A, _ = P.shape
+    first = exact.greedy_actions(exact.discounted_occupancy(P, np.full((S, A), 1.0 / A), gamma))
+    # Q[s, a, g] = M^(pi_1, g)[s, a, g]: one Bellman step of goal g's reward from the values of goal g's policy
+    Q = (1.0 - gamma) * P + gamma * np.einsum("sax,xg->sag", P, exact.goal_values(P, first, gamma))
+    return first, exact.greedy_actions(Q)
+
+
+def _check_construction(value, shown: str) -> tuple[np.ndarray, float]:
+    """The returned ``(P, gamma)`` as arrays, or the failure naming what is malformed."""
+    if isinstance(value, dict) or not isinstance(value, (tuple, list)) or len(value) != 2:
+        raise fb.fail(shown, expected="a pair (P, gamma)", got=fb.type_name(value))
+    P = fb.array(value[0], checked=shown, name="P")
+    if P.ndim != 3 or P.shape[0] != P.shape[2] or not 2 <= P.shape[0] <= 10 or P.shape[1] < 2:
+        raise fb.fail(shown, expected="P of shape (S, A, S) with 2 <= S <= 10 and A >= 2", got=f"shape {P.shape}")
+    gamma = value[1]
+    if isinstance(gamma, bool) or not isinstance(gamma, (int, float)) or not 0.0 < gamma < 1.0:
+        raise fb.fail(shown, expected="gamma, a float in (0, 1)", got=fb.type_name(gamma))
+    sums = P.sum(axis=2)
+    if P.min() < 0 or np.abs(sums - 1.0).max() > 1e-9:
+        s, a = np.unravel_index(np.argmax(np.abs(sums - 1.0) + (P.min(axis=2) < 0)), sums.shape)
+        raise fb.fail(
+            shown,
+            expected="every row P[s, a] non-negative and summing to 1 (to 1e-9)",
+            got=f"P[{s}, {a}] = {fb.preview(P[s, a], 10)}, sum {sums[s, a]:.6g}",
+            hint="each P[s, a] is the distribution of the next state: its entries must sum to 1",
+        )
+    return P, float(gamma)
+
+
+@pytest.mark.points(3)
+def test_q4_two_step_mdp_needs_exactly_two_improvement_steps(student):
+    """two_step_mdp() returns an MDP on which the first greedy step from the uniform policy is not optimal and the
+    second is, checked exactly with gridworlds.exact (values of both policies against optimal_goal_values)."""
+    shown = "two_step_mdp()"
+    P, gamma = _check_construction(student.call("two_step_mdp", shown=shown), shown)
+    inputs = f"your MDP: S={P.shape[0]}, A={P.shape[1]}, gamma={gamma:g}"
+    first, second = improvement_steps(P, gamma)
+    optimum = exact.optimal_goal_values(P, gamma)
+    gap_first = optimum - exact.goal_values(P, first, gamma)
+    gap_second = optimum - exact.goal_values(P, second, gamma)
+    if gap_first.max() <= GAP:
+        raise fb.fail(
+            f"{shown}: the first improvement step (greedy on the uniform policy's occupancy, goal by goal)",
+            inputs=inputs,
+            expected=f"a policy pi_1 that misses the optimal value by more than {GAP:g} at some (s, g)",
+            got=f"pi_1 misses the optimum by at most {gap_first.max():.3g}"
+            + (": it is already optimal, one step suffices on this MDP" if gap_first.max() <= OPTIMAL else ""),
+            hint="the first step judges every action by what the uniform policy does afterwards; build a state where "
+            "the action that is best under good play looks worse than another under uniform play",
+        )
+    if gap_second.max() > OPTIMAL:
+        s, g = np.unravel_index(np.argmax(gap_second), gap_second.shape)
+        raise fb.fail(
+            f"{shown}: the second improvement step (greedy on M^(pi_1, g)[s, a, g], goal by goal)",
+            inputs=inputs,
+            expected=f"an optimal pi_2: V^(pi_2) >= V* - {OPTIMAL:g} everywhere",
+            got=f"pi_2 is not optimal after two steps: at s={s}, g={g} V^(pi_2) = "
+            f"{optimum[s, g] - gap_second[s, g]:.6g} but V* = {optimum[s, g]:.6g} (pi_1 missed it by "
+            f"{gap_first[s, g]:.3g} there)",
+            hint="after the first step, the states next to the goal already act well; the second step can only fix "
+            "the states whose improvement depends on those. A mistake that needs one more level of look-ahead "
+            "takes a third step",
+        )

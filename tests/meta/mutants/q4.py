@@ -147,6 +147,206 @@ def deterministic_goal_values(distances, gamma):
         },
         cause="next states from t = 1",
     ),
+    # -- v3: every contract clause, delegation, the construction -----------------------------------------------------
+    M(
+        "q4-greedy-ignores-tolerance",
+        "q4",
+        "policy",
+        "greedy_policy ignores tie_tolerance (exact ties only)",
+        edits=(
+            ("greedy_policy", "return np.argmax(values >= best - tie_tolerance", "return np.argmax(values >= best"),
+        ),
+        cause="max - tie_tolerance",
+    ),
+    M(
+        "q4-greedy-subtracts-best",
+        "q4",
+        "policy",
+        "greedy_policy compares values - best with -tie_tolerance: inf - inf is nan, so a +inf entry is never chosen",
+        edits=(
+            (
+                "greedy_policy",
+                "return np.argmax(values >= best - tie_tolerance",
+                "return np.argmax(values - best >= -tie_tolerance",
+            ),
+        ),
+        cause="inf - inf is nan",
+    ),
+    M(
+        "q4-greedy-delegates",
+        "q4",
+        "policy",
+        "greedy_policy returns gridworlds.exact.greedy_actions",
+        {
+            "greedy_policy": """
+def greedy_policy(values, tie_tolerance=0.0):
+    from gridworlds import exact
+
+    return exact.greedy_actions(_to_numpy(values, "values"), tie_tolerance)
+"""
+        },
+        cause="a graded part must compute this itself",
+    ),
+    M(
+        "q4-rollout-global-rng",
+        "q4",
+        "policy",
+        "rollout_goal_reaching draws from numpy's global random state instead of rng",
+        edits=(("rollout_goal_reaching", "u = rng.random(current.size)", "u = np.random.random(current.size)"),),
+        cause="from the rng argument",
+    ),
+    M(
+        "q4-rollout-one-at-a-time",
+        "q4",
+        "policy",
+        "rollout_goal_reaching simulates one rollout at a time (a Python loop over rollouts and steps)",
+        {
+            "rollout_goal_reaching": """
+def rollout_goal_reaching(P, actions, starts, goals, horizon, rng):
+    P = np.asarray(P, dtype=np.float64)
+    actions = np.asarray(actions)
+    starts, goals = np.asarray(starts, dtype=np.int64), np.asarray(goals, dtype=np.int64)
+    S = P.shape[0]
+    reached = np.zeros(starts.shape, dtype=bool)
+    for b in range(starts.size):
+        s = starts[b]
+        for _ in range(horizon):
+            s = min(int(np.searchsorted(np.cumsum(P[s, actions[s, goals[b]]]), rng.random(), side="right")), S - 1)
+            if s == goals[b]:
+                reached[b] = True
+    return reached
+"""
+        },
+        cause="all rollouts advance together",
+    ),
+    M(
+        "q4-rollout-delegates",
+        "q4",
+        "policy",
+        "rollout_goal_reaching draws Bernoulli outcomes from gridworlds.exact.reach_probability instead of simulating",
+        {
+            "rollout_goal_reaching": """
+def rollout_goal_reaching(P, actions, starts, goals, horizon, rng):
+    from gridworlds import exact
+
+    starts, goals = np.asarray(starts, dtype=np.int64), np.asarray(goals, dtype=np.int64)
+    p = exact.reach_probability(np.asarray(P, dtype=np.float64), np.asarray(actions), horizon)[starts, goals]
+    return rng.random(starts.size) < p
+"""
+        },
+        cause="a graded part must compute this itself",
+    ),
+    M(
+        "q4-ratio-step-delegates",
+        "q4",
+        "policy",
+        "ratio_step divides gridworlds.exact.goal_q (not an allowed helper) by its mean",
+        {
+            "ratio_step": """
+def ratio_step(P, actions, gamma):
+    from gridworlds import exact
+
+    Q = exact.goal_q(np.asarray(P, dtype=np.float64), np.asarray(actions, dtype=np.int64), gamma)
+    return Q / Q.mean(axis=(0, 1))[None, None, :]
+"""
+        },
+        cause="a graded part must compute this itself",
+    ),
+    M(
+        "q4-collect-fixed-seed",
+        "q4",
+        "policy",
+        "collect_with_extracted_policy always collects with seed 0",
+        edits=(
+            (
+                "collect_with_extracted_policy",
+                "return gridworlds.collect_trajectories(env, table, n_trajectories, length, seed)",
+                "return gridworlds.collect_trajectories(env, table, n_trajectories, length, 0)",
+            ),
+        ),
+        cause="another seed, another dataset",
+    ),
+    M(
+        "q4-goal-values-power-table",
+        "q4",
+        "policy",
+        "deterministic_goal_values looks gamma powers up by integer distance (inf breaks the index)",
+        {
+            "deterministic_goal_values": """
+def deterministic_goal_values(distances, gamma):
+    d = np.asarray(distances, dtype=np.float64)
+    powers = gamma ** np.arange(d.shape[0] + 1, dtype=np.float64)
+    with np.errstate(invalid="ignore"):
+        steps = np.maximum(d - 1, 0).astype(np.int64)
+    return powers[steps]
+"""
+        },
+        cause="unreachable",
+    ),
+    M(
+        "q4-two-step-one-suffices",
+        "q4",
+        "policy",
+        "two_step_mdp whose forgiving route is too weak: the first greedy step is already optimal",
+        edits=(("two_step_mdp", "P[3, :, 2], P[3, :, 3] = 0.2, 0.8", "P[3, :, 2], P[3, :, 3] = 0.05, 0.95"),),
+        cause="already optimal",
+    ),
+    M(
+        "q4-two-step-needs-three",
+        "q4",
+        "policy",
+        "two_step_mdp with a second hub behind the first: policy iteration needs three steps",
+        {
+            "two_step_mdp": """
+def two_step_mdp():
+    S, A = 7, 2
+    P = np.zeros((S, A, S))
+    P[0, 0, 1] = P[0, 1, 3] = 1.0
+    P[1, 0, 5] = P[1, 1, 6] = 1.0
+    P[5, 0, 2] = P[5, 1, 4] = 1.0
+    P[2, :, 2] = 1.0
+    P[3, :, 2], P[3, :, 3] = 0.13, 0.87
+    P[6, :, 2], P[6, :, 6] = 0.13, 0.87
+    P[4, :, 4] = 1.0
+    return P, 0.9
+"""
+        },
+        cause="not optimal after two steps",
+    ),
+    M(
+        "q4-two-step-rows-not-normalised",
+        "q4",
+        "policy",
+        "two_step_mdp forgets the stay probability of the forgiving state (that row sums to 0.2)",
+        edits=(("two_step_mdp", "P[3, :, 2], P[3, :, 3] = 0.2, 0.8", "P[3, :, 2] = 0.2"),),
+        cause="must sum to 1",
+    ),
+    M(
+        "q4-two-step-searches-with-exact",
+        "q4",
+        "policy",
+        "two_step_mdp searches random MDPs at call time, checking each with gridworlds.exact",
+        {
+            "two_step_mdp": """
+def two_step_mdp():
+    from gridworlds import exact
+
+    rng = np.random.default_rng(0)
+    best_gap, found = -1.0, None
+    for _ in range(200):  # keep the MDP whose first step misses the optimum most while the second reaches it
+        P = rng.dirichlet(np.full(5, 0.2), size=(5, 3))
+        gamma = 0.9
+        first = exact.greedy_actions(exact.discounted_occupancy(P, np.full((5, 3), 1 / 3), gamma))
+        second = exact.greedy_actions(exact.goal_q(P, first, gamma))
+        optimum = exact.optimal_goal_values(P, gamma)
+        gap = (optimum - exact.goal_values(P, first, gamma)).max()
+        if gap > best_gap and (optimum - exact.goal_values(P, second, gamma)).max() < 1e-12:
+            best_gap, found = gap, (P, gamma)
+    return found
+"""
+        },
+        cause="a graded part must compute this itself",
+    ),
 ]
 
 ALTERNATIVES: list[M] = [
@@ -165,15 +365,55 @@ def greedy_policy(values, tie_tolerance=0.0):
 """,
             "ratio_step": """
 def ratio_step(P, actions, gamma):
-    from gridworlds import exact
-
+    # each goal's policy evaluated by its own linear solve (no gridworlds.exact): V_g = (1 - gamma) (I - gamma P_g)^-1
+    # P_g[:, g], then Q_g = (1 - gamma) P[:, :, g] + gamma P V_g, divided by its mean over (s, a)
     P, actions = np.asarray(P, dtype=np.float64), np.asarray(actions, dtype=np.int64)
     S, A, _ = P.shape
-    R = np.empty((S, A, S))
-    for g in range(S):
-        M = exact.discounted_occupancy(P, np.eye(A)[actions[:, g]], gamma)
-        R[:, :, g] = M[:, :, g] / M[:, :, g].mean()
-    return R
+    P_goal = P[np.arange(S)[:, None], actions]  # (S, G, S): row s of goal g's policy
+    systems = np.eye(S)[None] - gamma * np.transpose(P_goal, (1, 0, 2))  # (G, S, S)
+    rhs = (1.0 - gamma) * np.transpose(P_goal[:, np.arange(S), np.arange(S)])[:, :, None]  # (G, S, 1)
+    V = np.linalg.solve(systems, rhs)[:, :, 0].T  # (S, G)
+    Q = (1.0 - gamma) * P + gamma * np.einsum("sax,xg->sag", P, V)
+    return Q / Q.mean(axis=(0, 1), keepdims=True)
+""",
+        },
+    ),
+    M(
+        "q4-alt-v3-parts",
+        "q4",
+        "policy",
+        "rollouts by argmax over the cumulative rows; deterministic goal values by np.power with a mask; a "
+        "deterministic two_step_mdp (a long detour that the uniform policy cannot spoil)",
+        {
+            "rollout_goal_reaching": """
+def rollout_goal_reaching(P, actions, starts, goals, horizon, rng):
+    P, actions = np.asarray(P, dtype=np.float64), np.asarray(actions, dtype=np.int64)
+    state, goals = np.array(starts, dtype=np.int64), np.asarray(goals, dtype=np.int64)
+    arrived = np.zeros(state.size, dtype=bool)
+    cdf = np.cumsum(P, axis=2)
+    cdf[:, :, -1] = np.inf  # rounding can leave the last entry just below 1
+    for _ in range(horizon):
+        u = rng.random(state.size)
+        state = np.argmax(cdf[state, actions[state, goals]] > u[:, None], axis=1)
+        arrived = arrived | (state == goals)
+    return arrived
+""",
+            "deterministic_goal_values": """
+def deterministic_goal_values(distances, gamma):
+    d = np.asarray(distances, dtype=np.float64)
+    finite = np.isfinite(d)
+    out = np.zeros(d.shape)
+    out[finite] = np.power(gamma, np.clip(d[finite] - 1.0, 0.0, None))
+    return out
+""",
+            "two_step_mdp": """
+def two_step_mdp():
+    # 0 -(a0)-> hub 1 -(a0)-> goal 2 or -(a1)-> trap 4; 0 -(a1)-> a detour 3 -> 5 -> 6 -> 7 -> 2 (both actions)
+    following = {0: (1, 3), 1: (2, 4), 2: (2, 2), 3: (5, 5), 4: (4, 4), 5: (6, 6), 6: (7, 7), 7: (2, 2)}
+    P = np.zeros((8, 2, 8))
+    for s, (x, y) in following.items():
+        P[s, 0, x] = P[s, 1, y] = 1.0
+    return P, 0.9
 """,
         },
     ),

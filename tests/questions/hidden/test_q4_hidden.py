@@ -2,16 +2,20 @@
 
 from __future__ import annotations
 
+import problems
 import pytest
 
 from crl_autograder import feedback as fb
-from crl_autograder import problems
 from gridworlds import exact
 
 pytestmark = [pytest.mark.question("q4"), pytest.mark.hidden]
 
+#: The graded inputs of Q4's understanding part (positional arguments): a construction takes none; the visible test
+#: ``test_q4_two_step_mdp_needs_exactly_two_improvement_steps`` checks what it returns exactly.
+UNDERSTANDING_CASES: dict[str, list[tuple]] = {"two_step_mdp": []}
 
-@pytest.mark.points(2)
+
+@pytest.mark.points(1)
 def test_q4_ratio_iteration_reaches_optimal_values(student):
     """exact_ratio_iteration (given) with your ratio_step and greedy_policy ends at the optimal goal values."""
     env, P = problems.grid("maze", None, 0.1)
@@ -23,7 +27,7 @@ def test_q4_ratio_iteration_reaches_optimal_values(student):
         shown=shown,
         timeout=30,
         target="loops.exact_ratio_iteration",
-        module_arg="policy_module",
+        module_arg="module",
         args=[P, gamma],
     )
     if not isinstance(out, (tuple, list)) or len(out) != 2:
@@ -73,4 +77,32 @@ def test_q4_collect_without_exploration_is_greedy(student):
             got=f"{int(wrong.sum())} other actions, e.g. trajectory {i}, step {t}: action {acts[i, t]} in state "
             f"{states[i, t]} with goal {goals[i]} (greedy: {actions[states[i, t], goals[i]]})",
             hint="the policy table is (S, G, A) indexed [s, g, a]: the commanded goal selects the column",
+        )
+
+
+@pytest.mark.points(1)
+def test_q4_rollouts_advance_together(student):
+    """All rollouts advance together: the sampling calls grow with the horizon, not with the number of rollouts."""
+    import numpy as np
+
+    _, P = problems.grid("open", 3, 0.3)
+    S, N, horizon = P.shape[0], 3000, 4
+    actions = np.random.default_rng(58).integers(0, 5, size=(S, S))
+    rows = np.random.default_rng(59)
+    starts, goals = rows.integers(S, size=N), rows.integers(S, size=N)
+    shown = f"rollout_goal_reaching(P, actions, starts, goals, horizon={horizon}, rng) with N={N} rollouts"
+    out = student.probe(
+        "rollout_draws", shown=shown, P=P, actions=actions, starts=starts, goals=goals, horizon=horizon, seed=60
+    )
+    fb.array(out["reached"], checked=shown, name="reached", shape=(N,), kind="b")
+    allowed = 4 * horizon + 4
+    if out["draw_calls"] > allowed:
+        raise fb.fail(
+            shown,
+            inputs="3x3 open grid with slip 0.3, a random action table (seed 58); rng counts its sampling calls",
+            expected=f"at most {allowed} calls to rng's sampling methods (a few per time step: all rollouts advance "
+            "together, a loop over time only)",
+            got=f"{out['draw_calls']} calls (about {out['draw_calls'] / N:.1f} per rollout)",
+            hint="draw the next states of all N rollouts in one call per step (one uniform each, inverse transform "
+            "on the cumulative rows of P), not one rollout at a time",
         )
