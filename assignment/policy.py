@@ -192,8 +192,9 @@ def two_step_mdp() -> tuple[np.ndarray, float]:
     M^u[s, a, g]`` with ``M^u`` the occupancy of the uniform policy over the ``A`` actions. The second is greedy on the
     occupancy of each goal's own policy: ``pi_2[s, g] = argmax_a M^{pi_1,g}[s, a, g]`` (what ``ratio_step`` and
     ``greedy_policy`` compute; the argmax of the ratio is that of the occupancy). Both break ties to the lowest action
-    among those within ``gridworlds.exact.TIE_TOLERANCE`` of the best. Return an MDP on which ``pi_1`` is *not*
-    optimal but ``pi_2`` is (values as ``gridworlds.exact.goal_values``, the optimum ``optimal_goal_values``).
+    among those within ``gridworlds.exact.TIE_TOLERANCE`` of the best. Return an MDP on which ``pi_1`` misses the
+    optimum by more than 0.2 somewhere but ``pi_2`` is optimal (values as ``gridworlds.exact.goal_values``, the
+    optimum ``optimal_goal_values``).
 
     Returns:
         ``(P, gamma)``: ``P`` float ``(S, A, S)`` with ``2 <= S <= 10`` and ``A >= 2``, each ``P[s, a]`` a
@@ -201,9 +202,9 @@ def two_step_mdp() -> tuple[np.ndarray, float]:
     """
     # TODO (Q4 two_step_mdp): write this block, then delete the raise below.
     # Contract: P is float (S, A, S) with 2 <= S <= 10, A >= 2, every P[s, a] non-negative and summing to 1 (to 1e-9);
-    #   gamma is a float in (0, 1). pi_1 is not optimal: V^{pi_1}[s, g] < V*[s, g] - 1e-3 for at least one (s, g). pi_2
-    #   is optimal: V^{pi_2}[s, g] >= V*[s, g] - 1e-9 for every (s, g). Build it by hand (or find it offline): a graded
-    #   part may not call gridworlds.exact while it runs.
+    #   gamma is a float in (0, 1). pi_1 is far from optimal: V^{pi_1}[s, g] < V*[s, g] - 0.2 for at least one (s, g).
+    #   pi_2 is optimal: V^{pi_2}[s, g] >= V*[s, g] - 1e-9 for every (s, g). Build it by hand (or find it offline): a
+    #   graded part may not call gridworlds.exact while it runs.
     # Guide: the first step judges each action by what follows it under the uniform policy, not under good play. Build a
     #   state where the best action leads somewhere the uniform policy handles badly (a state whose good action is rare
     #   among its actions), while another action leads somewhere mediocre but forgiving. Which action does pi_1 pick

@@ -220,8 +220,9 @@ def two_step_mdp() -> tuple[np.ndarray, float]:
     M^u[s, a, g]`` with ``M^u`` the occupancy of the uniform policy over the ``A`` actions. The second is greedy on the
     occupancy of each goal's own policy: ``pi_2[s, g] = argmax_a M^{pi_1,g}[s, a, g]`` (what ``ratio_step`` and
     ``greedy_policy`` compute; the argmax of the ratio is that of the occupancy). Both break ties to the lowest action
-    among those within ``gridworlds.exact.TIE_TOLERANCE`` of the best. Return an MDP on which ``pi_1`` is *not*
-    optimal but ``pi_2`` is (values as ``gridworlds.exact.goal_values``, the optimum ``optimal_goal_values``).
+    among those within ``gridworlds.exact.TIE_TOLERANCE`` of the best. Return an MDP on which ``pi_1`` misses the
+    optimum by more than 0.2 somewhere but ``pi_2`` is optimal (values as ``gridworlds.exact.goal_values``, the
+    optimum ``optimal_goal_values``).
 
     Returns:
         ``(P, gamma)``: ``P`` float ``(S, A, S)`` with ``2 <= S <= 10`` and ``A >= 2``, each ``P[s, a]`` a
@@ -230,7 +231,7 @@ def two_step_mdp() -> tuple[np.ndarray, float]:
     # BEGIN SOLUTION
     # contract: P is float (S, A, S) with 2 <= S <= 10, A >= 2, every P[s, a] non-negative and summing to 1 (to 1e-9);
     # contract: gamma is a float in (0, 1).
-    # contract: pi_1 is not optimal: V^{pi_1}[s, g] < V*[s, g] - 1e-3 for at least one (s, g).
+    # contract: pi_1 is far from optimal: V^{pi_1}[s, g] < V*[s, g] - 0.2 for at least one (s, g).
     # contract: pi_2 is optimal: V^{pi_2}[s, g] >= V*[s, g] - 1e-9 for every (s, g).
     # contract: Build it by hand (or find it offline): a graded part may not call gridworlds.exact while it runs.
     # guided: the first step judges each action by what follows it under the uniform policy, not under good play.
@@ -246,7 +247,7 @@ def two_step_mdp() -> tuple[np.ndarray, float]:
     P[0, 0, 1] = P[0, 1, 3] = 1.0  # from the start: a route that needs a good next action, or a forgiving one
     P[1, 0, 2] = P[1, 1, 4] = 1.0  # the hub: the goal, or a trap the uniform policy falls into half the time
     P[2, :, 2] = 1.0  # the goal keeps the agent
-    P[3, :, 2] = P[3, :, 3] = 0.5  # the forgiving route: the goal with probability 1/2 per step, whatever the action
+    P[3, :, 2], P[3, :, 3] = 0.2, 0.8  # the forgiving route: the goal with probability 0.2 per step, any action
     P[4, :, 4] = 1.0  # the trap
     return P, 0.9
     # END SOLUTION
