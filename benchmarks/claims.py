@@ -4,7 +4,7 @@
 
 *Representation greedy gets around walls* (Q5, lecture Sec. 3.2): an ``l2`` critic trained with its default
 preset on four_rooms (2000 uniform trajectories of 100 steps, gamma 0.9, seed 0). Two goal-conditioned policies,
-both evaluated exactly (``crl_autograder.truth.reach_probability``, horizon 60, every start != goal):
+both evaluated exactly (``gridworlds.exact.reach_probability``, horizon 60, every start != goal):
 
 * representation greedy: ``l2.greedy_action_in_representation(phi(s, a), psi(g))``, the action whose
   representation is nearest the goal's;
@@ -45,7 +45,7 @@ def representation_against_coordinates(seed: int, horizon: int) -> dict[str, flo
     import torch
 
     import gridworlds
-    from crl_autograder import truth
+    from gridworlds import exact as truth
     from solutions.critic import train_critic
     from solutions.l2 import coordinate_greedy_policy, greedy_action_in_representation
 

@@ -314,17 +314,19 @@ def probe_train(
     import torch
 
     from scaffolding import training
+    from scaffolding.config import resolve_config
 
     torch.set_num_threads(1)
     module = mod.get()
     settings = dict(build(kwargs))
     settings.pop("progress", None)
-    config = training.resolve_config(
-        settings.pop("parametrisation", "mlp"), settings.pop("preset", "default"), **settings
-    )
-    sampler_fn = build(sampler) if sampler is not None else None
+    config = resolve_config(settings.pop("parametrisation", None), settings.pop("preset", "default"), **settings)
+    if sampler is not None:
+        sampler_fn = build(sampler)
+    else:
+        sampler_fn = StudentModule(mod.directory, "sampling").function("sample_positive_pairs")
     fn = training.train_critic
-    result = _call(fn, mod.directory, build(dataset), config, critic_module=module, sampler=sampler_fn, progress=False)
+    result = _call(fn, mod.directory, build(dataset), config, module=module, sampler=sampler_fn, progress=False)
     calls = int(getattr(sampler_fn, "calls", -1))
     if not (isinstance(result, tuple) and len(result) == 2):
         raise StudentError(
@@ -359,7 +361,7 @@ def probe_step_loss(
     the loss value, the logits it returned, and ``critic.pairwise`` of the batch's futures for comparison."""
     import torch
 
-    from scaffolding.training import resolve_config
+    from scaffolding.config import resolve_config
 
     torch.set_num_threads(1)
     torch.manual_seed(seed)
@@ -448,12 +450,13 @@ def probe_td_loss(mod: StudentModule, logits: np.ndarray, target_logits: np.ndar
 
 
 def probe_td_train(mod: StudentModule, dataset: dict, gamma: float, kind: str, options: dict) -> dict:
-    """The given Q7 loops (``crl_compare.td``, the grader's copy) run on the student's module: ``kind="td"`` trains a
+    """The given Q7 loops (``scaffolding.td``, the grader's copy) run on the student's module: ``kind="td"`` trains a
     free logit table (``target`` and ``TDConfig`` fields in ``options``), ``kind="sr"`` the successor representation
     (``sr_by_td`` keyword arguments). Returns ``{"table": (S, A, S)}``."""
     import torch
 
-    from crl_compare import td as engine
+    from scaffolding import td
+    from scaffolding.config import TDConfig
 
     torch.set_num_threads(1)
     module = mod.get()
@@ -461,16 +464,28 @@ def probe_td_train(mod: StudentModule, dataset: dict, gamma: float, kind: str, o
     options = dict(options)
     if kind == "td":
         target = options.pop("target", "greedy")
-        config = engine.TDConfig(**options)
-        table, _ = _call(engine.train_td, mod.directory, data, float(gamma), module, target=target, config=config)
+        config = TDConfig(**options)
+        table, _ = _call(td.train_td, mod.directory, data, float(gamma), module=module, target=target, config=config)
     elif kind == "sr":
-        table = _call(engine.sr_by_td, mod.directory, data, float(gamma), module, **options)
+        table = _call(td.sr_by_td, mod.directory, data, float(gamma), module=module, **options)
     else:
         raise ValueError(f"unknown kind {kind!r}")
     return {"table": plain(table)}
 
 
-PROBES.update({"td_loss": probe_td_loss, "td_train": probe_td_train})
+def probe_call_inputs(mod: StudentModule, func: str, args: list) -> dict:
+    """``module.func(*args)`` like ``probe_call``, and which array arguments the call changed in place (their
+    positions): a contract that says "the input is not modified" cannot be seen through a plain call, whose
+    arguments are copies in the worker."""
+    fn = mod.function(func)
+    built = build(args)
+    before = {i: np.array(a, copy=True) for i, a in enumerate(built) if isinstance(a, np.ndarray)}
+    value = plain(_call(fn, mod.directory, *built))
+    changed = [i for i, a in before.items() if not np.array_equal(a, built[i], equal_nan=True)]
+    return {"value": value, "changed": changed}
+
+
+PROBES.update({"td_loss": probe_td_loss, "td_train": probe_td_train, "call_inputs": probe_call_inputs})
 # ---- end Q7 ----
 
 

@@ -23,15 +23,17 @@ import sysconfig
 from dataclasses import dataclass
 from pathlib import Path
 
+from . import manifest
+
 #: Largest file the submission copy may hold, and the most files copied.
 MAX_SUBMISSION_FILE_BYTES = 2 * 1024 * 1024
 MAX_SUBMISSION_FILES = 200
 #: Where a wheel installs the course's non-package files (``[tool.setuptools.data-files]`` in pyproject.toml).
 DATA_DIR_NAME = "share/contrastive-rl-assignment"
-#: The grader proper: the packages the graded tests import (``crl_compare`` holds Q7's TD engine) and the files
-#: relative to the course root. What ``crl-grade`` copies for each submission and ``integrity`` watches.
-GRADER_PACKAGES = ("crl_autograder", "gridworlds", "scaffolding", "crl_compare")
-GRADER_FILES = ("tests/conftest.py", "tests/questions", "pyproject.toml")
+#: The grader proper (``manifest``): the packages the graded tests import and the files relative to the course root.
+#: What ``crl-grade`` copies for each submission and ``integrity`` watches.
+GRADER_PACKAGES = manifest.packages("grader")
+GRADER_FILES = manifest.GRADER_FILES
 
 
 @dataclass(frozen=True)

@@ -30,8 +30,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import gridworlds  # noqa: E402
-from crl_autograder import truth  # noqa: E402
 from gridworlds import exact, plotting  # noqa: E402
+from gridworlds import exact as truth  # noqa: E402
 
 FIGURES_DIR = Path(__file__).resolve().parent / "figures"
 
@@ -193,7 +193,7 @@ def exact_policy_iteration(P: np.ndarray, gamma: float):
     from solutions.policy import exact_ratio_iteration
 
     S, A, _ = P.shape
-    Q_uniform = truth.occupancy(P, gridworlds.uniform_policy(S, A), gamma)  # Q[s, a, g] of uniform
+    Q_uniform = truth.discounted_occupancy(P, gridworlds.uniform_policy(S, A), gamma)  # Q[s, a, g] of uniform
     first = truth.greedy_actions(Q_uniform)
     # Q4's loop with the tolerance CONVENTIONS.md gives it on the ratio scale.
     _, tables = exact_ratio_iteration(P, gamma, initial_actions=first, tie_tolerance=1e-9)
