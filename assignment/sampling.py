@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from scaffolding.checks import check_count, check_gamma, check_rng, check_transitions, check_triples, trajectory_arrays
+from scaffolding.checks import check_count, check_gamma, check_model, check_rng, check_triples, trajectory_arrays
 
 
 # -- Q1.1 -----------------------------------------------------------------------------------------------------------
@@ -137,7 +137,7 @@ def monte_carlo_occupancy(
     Returns:
         float64 ``(S, A, S)``, each ``[s, a]`` row summing to 1.
     """
-    P, pi = check_transitions(P, pi)
+    P, pi = check_model(P, pi)
     gamma, n_samples, rng = check_gamma(gamma), check_count(n_samples, "n_samples"), check_rng(rng)
     S, A, _ = P.shape
     # TODO (Q1 monte_carlo_occupancy): write this block, then delete the raise below.

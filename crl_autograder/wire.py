@@ -65,13 +65,8 @@ def _encode_value(value: Any, blobs: list[bytes], depth: int = 0) -> Any:
 def encode(value: Any) -> bytes:
     """Encode ``value`` (JSON-able data and numpy arrays, nested in lists/dicts) as one frame."""
     blobs: list[bytes] = []
-    header = json.dumps(_encode_value(value, blobs), allow_nan=False).encode()
-    offsets = []
-    pos = 0
-    for b in blobs:
-        offsets.append(len(b))
-        pos += len(b)
-    header = json.dumps({"v": json.loads(header), "blobs": offsets}).encode()
+    encoded = _encode_value(value, blobs)
+    header = json.dumps({"v": encoded, "blobs": [len(b) for b in blobs]}, allow_nan=False).encode()
     body = _U64.pack(len(header)) + header + b"".join(blobs)
     return _U64.pack(len(body)) + body
 

@@ -98,9 +98,11 @@ def _rows_sum_to_one(arr: np.ndarray, name: str, what: str) -> None:
 
 
 def check_gamma(gamma: Any) -> float:
-    """Return ``gamma`` as a float after checking it is a real number in ``[0, 1)``."""
+    """``gamma`` as a float: a ``TypeError`` unless it is a real number, a ``ValueError`` unless it is in ``[0, 1)``.
+
+    The course's one check of a discount: the student files get it through ``scaffolding.checks``."""
     if isinstance(gamma, bool) or not isinstance(gamma, (int, float, np.integer, np.floating)):
-        raise ValueError(f"gamma must be a real number in [0, 1), got {gamma!r} ({type(gamma).__name__})")
+        raise TypeError(f"gamma must be a real number in [0, 1), got {gamma!r} ({type(gamma).__name__})")
     gamma = float(gamma)
     if not (0.0 <= gamma < 1.0):
         raise ValueError(f"gamma must be in [0, 1) (the occupancy diverges at 1), got {gamma}")

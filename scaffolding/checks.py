@@ -6,15 +6,14 @@ from typing import Any
 
 import numpy as np
 
+# The course's one check of a discount (TypeError for a non-number, ValueError outside [0, 1)), re-exported here for
+# the student files.
+from gridworlds.exact import check_gamma as check_gamma
 
-def check_gamma(gamma: Any) -> float:
-    """``gamma`` as a float in ``[0, 1)``; a ``TypeError``/``ValueError`` otherwise."""
-    if isinstance(gamma, bool) or not isinstance(gamma, (int, float, np.integer, np.floating)):
-        raise TypeError(f"gamma must be a real number in [0, 1), got {gamma!r} ({type(gamma).__name__})")
-    gamma = float(gamma)
-    if not 0.0 <= gamma < 1.0:
-        raise ValueError(f"gamma must be in [0, 1), got {gamma}")
-    return gamma
+
+def is_torch(x: Any) -> bool:
+    """Whether ``x`` is a torch object (checked without importing torch)."""
+    return type(x).__module__.split(".")[0] == "torch"
 
 
 def check_rng(rng: Any) -> np.random.Generator:
@@ -71,8 +70,9 @@ def check_triples(states: Any, actions: Any, futures: Any) -> tuple[np.ndarray, 
     return states, actions, futures
 
 
-def check_transitions(P: Any, pi: Any | None = None) -> tuple[np.ndarray, np.ndarray | None]:
-    """``P`` as float64 ``(S, A, S)`` and, if given, ``pi`` as float64 ``(S, A)``."""
+def check_model(P: Any, pi: Any | None = None) -> tuple[np.ndarray, np.ndarray | None]:
+    """The shapes of a model: ``P`` as float64 ``(S, A, S)`` and, if given, ``pi`` as float64 ``(S, A)`` (their
+    values are not checked; ``gridworlds.exact.check_transitions`` and ``check_policy`` check those too)."""
     P = np.asarray(P, dtype=np.float64)
     if P.ndim != 3 or P.shape[0] != P.shape[2]:
         raise ValueError(f"P must have shape (S, A, S), got {P.shape}")
@@ -86,7 +86,7 @@ def check_transitions(P: Any, pi: Any | None = None) -> tuple[np.ndarray, np.nda
 
 def to_numpy(values: Any, name: str) -> np.ndarray:
     """A numpy float64 array from a numpy array, a torch tensor or a nested list; a ``TypeError`` otherwise."""
-    if type(values).__module__.split(".")[0] == "torch":
+    if is_torch(values):
         values = values.detach().cpu().numpy()
     try:
         return np.asarray(values, dtype=np.float64)
@@ -111,7 +111,7 @@ NEGATIVE_TOLERANCE = 1e-12
 
 def as_numpy(x: Any, name: str) -> np.ndarray:
     """A float64 numpy array from a numpy array or nested list; a torch tensor is refused with a hint."""
-    if type(x).__module__.split(".")[0] == "torch":
+    if is_torch(x):
         raise TypeError(f"{name} must be a numpy array, got a torch tensor; use .detach().cpu().numpy()")
     try:
         return np.asarray(x, dtype=np.float64)
@@ -147,11 +147,6 @@ def check_logit_table(logits: Any, shape: tuple[int, ...]) -> np.ndarray:
     if np.any(np.isnan(logits)):
         raise ValueError("logits contain NaN")
     return logits
-
-
-def is_torch(x: Any) -> bool:
-    """Whether ``x`` is a torch object (checked without importing torch)."""
-    return type(x).__module__.split(".")[0] == "torch"
 
 
 def check_pair(phi: Any, psi: Any) -> None:

@@ -157,10 +157,14 @@ def small():
     return env.P, gridworlds.uniform_policy(env.n_states, env.n_actions)
 
 
-@pytest.mark.parametrize("gamma", [1.0, -0.1, 1.5, float("nan"), True, "0.9", None])
-def test_bad_gamma_is_a_clear_error(small, gamma):
+@pytest.mark.parametrize(
+    ("gamma", "error"),
+    [(1.0, ValueError), (-0.1, ValueError), (1.5, ValueError), (float("nan"), ValueError), (True, TypeError)]
+    + [("0.9", TypeError), (None, TypeError)],
+)
+def test_bad_gamma_is_a_clear_error(small, gamma, error):
     P, pi = small
-    with pytest.raises(ValueError, match=r"gamma must be"):
+    with pytest.raises(error, match=r"gamma must be"):
         exact.discounted_occupancy(P, pi, gamma)
 
 
