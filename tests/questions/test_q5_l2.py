@@ -48,7 +48,8 @@ def test_q5_l2_logits_torch_is_differentiable(student):
     phi, psi = _reps(62)
     want = -((phi[:, None] - psi[None]) ** 2).sum(-1)
     shown = "l2_logits(phi, psi) with torch float64 tensors (phi requires grad)"
-    out = student.call("l2_logits", tensor(phi, grad=True), tensor(psi), shown=shown)
+    # the worker's first torch import happens here: on a loaded machine it alone can take well over 20 s
+    out = student.call("l2_logits", tensor(phi, grad=True), tensor(psi), shown=shown, timeout=90)
     if not isinstance(out, Torch):
         raise fb.fail(
             shown,
@@ -89,9 +90,11 @@ def test_q5_l2_logits_fit_in_memory(student):
     try:
         got = student.call("l2_logits", phi, psi, shown=shown, timeout=30)
     except fb.Feedback as e:
-        raise fb.Feedback(
-            f"{e}\nHint: phi[:, None, :] - psi[None, :, :] is a (B, B', d) array (2 GiB here); expand the squared "
-            "distance so that only (B, B') arrays appear"
+        raise fb.fail(
+            shown,
+            got=str(e),
+            hint="phi[:, None, :] - psi[None, :, :] is a (B, B', d) array (2 GiB here); expand the squared distance "
+            "so that only (B, B') arrays appear",
         ) from None
     got = fb.array(got, checked=shown, name="L", shape=(2048, 1024))
     want = -((phi[:5, None, :] - psi[None, :7, :]) ** 2).sum(-1)
@@ -194,9 +197,11 @@ def test_q5_greedy_action_in_representation_is_vectorised(student):
     try:
         got = student.call("greedy_action_in_representation", phi_sa, psi_g, shown=shown, timeout=10)
     except fb.Feedback as e:
-        raise fb.Feedback(
-            f"{e}\nHint: compute the (S * A, G) squared distances with array operations and take the best action "
-            "along one axis (no Python loop over (s, g) pairs)"
+        raise fb.fail(
+            shown,
+            got=str(e),
+            hint="compute the (S * A, G) squared distances with array operations and take the best action along one "
+            "axis (no Python loop over (s, g) pairs)",
         ) from None
     got = fb.array(got, checked=shown, name="actions", shape=(1000, 1000), kind="i")
     fb.equal(got[:20, :20], _greedy_truth(phi_sa[:20], psi_g[:20]), checked=shown, name="actions", labels=("s", "g"))
