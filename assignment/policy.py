@@ -114,7 +114,9 @@ def ratio_step(P: np.ndarray, actions: np.ndarray, gamma: float) -> np.ndarray:
     (P, actions), gamma = check_action_table(P, actions), check_gamma(gamma)
     # TODO (Q4 ratio_step): write this block, then delete the raise below.
     # Contract: float64 (S, A, G) equal (to 1e-9) to M^{pi_g}[s, a, g] / m^{pi_g}[g] for every goal; its argmax over a
-    #   is that of M^{pi_g}. Of gridworlds.exact only goal_values may be called (the grader refuses others).
+    #   is that of M^{pi_g}. Where m^{pi_g}[g] = 0 (no state-action pair ever reaches g, so M^{pi_g} is 0 in that
+    #   column) R[:, :, g] is 0 by the 0 / 0 rule of CONVENTIONS.md, never nan: every action ties there and
+    #   greedy_policy picks action 0. Of gridworlds.exact only goal_values may be called (others are refused).
     # Guide: by Eq. 4, M^{pi_g}[s, a, g] is an action value of a goal-reaching reward. gridworlds.exact.goal_values
     #   evaluates goal-conditioned policies; what turns state values into action values, and what is the marginal of Eq.
     #   7 under uniform p_sa? One occupancy per goal would cost S times more.

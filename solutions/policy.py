@@ -127,17 +127,20 @@ def ratio_step(P: np.ndarray, actions: np.ndarray, gamma: float) -> np.ndarray:
     (P, actions), gamma = check_action_table(P, actions), check_gamma(gamma)
     # BEGIN SOLUTION
     # contract: float64 (S, A, G) equal (to 1e-9) to M^{pi_g}[s, a, g] / m^{pi_g}[g] for every goal; its argmax over
-    # contract: a is that of M^{pi_g}. Of gridworlds.exact only goal_values may be called (the grader refuses others).
+    # contract: a is that of M^{pi_g}. Where m^{pi_g}[g] = 0 (no state-action pair ever reaches g, so M^{pi_g} is 0 in
+    # contract: that column) R[:, :, g] is 0 by the 0 / 0 rule of CONVENTIONS.md, never nan: every action ties there and
+    # contract: greedy_policy picks action 0. Of gridworlds.exact only goal_values may be called (others are refused).
     # guided: by Eq. 4, M^{pi_g}[s, a, g] is an action value of a goal-reaching reward. gridworlds.exact.goal_values
     # guided: evaluates goal-conditioned policies; what turns state values into action values, and what is the
     # guided: marginal of Eq. 7 under uniform p_sa? One occupancy per goal would cost S times more.
     # full: V = exact.goal_values(P, actions, gamma); Q = (1 - gamma) P + gamma einsum("sax,xg->sag", P, V);
-    # full: m = Q.mean(axis=(0, 1)); R = Q / m[None, None, :].
+    # full: m = Q.mean(axis=(0, 1)); R = np.divide(Q, m[None, None, :], out=np.zeros_like(Q), where=m > 0).
     from gridworlds import exact
 
     V = exact.goal_values(P, actions, gamma)  # (S, G)
     Q = (1.0 - gamma) * P + gamma * np.einsum("sax,xg->sag", P, V)  # Q[s, a, g] = M^{pi_g}[s, a, g]
-    return Q / Q.mean(axis=(0, 1))[None, None, :]  # uniform p_sa: m^{pi_g}[g] is the mean over (s, a)
+    m = Q.mean(axis=(0, 1))[None, None, :]  # uniform p_sa: m^{pi_g}[g] is the mean over (s, a)
+    return np.divide(Q, m, out=np.zeros_like(Q), where=m > 0)  # m = 0 only where the whole column is 0: 0 / 0 -> 0
     # END SOLUTION
 
 

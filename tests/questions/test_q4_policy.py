@@ -205,36 +205,50 @@ def _ratio_step_problem(seed: int):
 
 
 def _ratio_by_full_occupancy(P: np.ndarray, actions: np.ndarray, gamma: float) -> np.ndarray:
-    """``R[s, a, g]`` the long way: the full occupancy of each goal's policy, its g-th column, uniform ``p_sa``."""
+    """``R[s, a, g]`` the long way: the full occupancy of each goal's policy, its g-th column, uniform ``p_sa``; a
+    column that is 0 everywhere (no pair reaches g) is 0 by the 0 / 0 rule."""
     S, A, _ = P.shape
-    R = np.empty((S, A, S))
+    R = np.zeros((S, A, S))
     for g in range(S):
         M = exact.discounted_occupancy(P, np.eye(A)[actions[:, g]], gamma)
-        R[:, :, g] = M[:, :, g] / M[:, :, g].mean()
+        if M[:, :, g].max() > 0:
+            R[:, :, g] = M[:, :, g] / M[:, :, g].mean()
     return R
 
 
 @pytest.mark.points(2)
 def test_q4_ratio_step_is_each_goals_occupancy_ratio(student):
-    """ratio_step(P, actions, gamma)[s, a, g] = M^{pi_g}[s, a, g] / m^{pi_g}[g] (uniform p_sa), per goal's policy."""
+    """ratio_step(P, actions, gamma)[s, a, g] = M^{pi_g}[s, a, g] / m^{pi_g}[g] (uniform p_sa), per goal's policy;
+    a goal that no state-action pair reaches has m = 0 and a ratio column of 0 (the 0 / 0 rule), not nan."""
     P, actions, gamma = _ratio_step_problem(81)
-    want = _ratio_by_full_occupancy(P, actions, gamma)
-    shown = "ratio_step(P, actions, gamma=0.8) on a random MDP (S=6, A=3, seed 81) with a random (S, G) action table"
-    got = fb.array(
-        student.call("ratio_step", P, actions, gamma, shown=shown), checked=shown, name="R", shape=want.shape
+    unreached = P.copy()
+    unreached[:, :, 1] += unreached[:, :, 0]  # nothing leads into state 0 any more
+    unreached[:, :, 0] = 0.0
+    cases = (
+        (P, "a random MDP (S=6, A=3, seed 81)"),
+        (unreached, "the same MDP with every transition into state 0 moved to state 1 (goal 0: m = 0)"),
     )
-    fb.close(
-        got,
-        want,
-        checked=shown,
-        name="R",
-        labels=("s", "a", "g"),
-        atol=1e-9,
-        rtol=1e-8,
-        expected_from="gridworlds.exact.discounted_occupancy of each goal's policy",
-        hint="column g belongs to the policy actions[:, g] of goal g: its action values for r_g(s, a) = "
-        "(1 - gamma) P[s, a, g] (one Bellman step from goal_values), divided by their mean over (s, a)",
-    )
+    for P, where in cases:
+        want = _ratio_by_full_occupancy(P, actions, gamma)
+        shown = f"ratio_step(P, actions, gamma=0.8) on {where} with a random (S, G) action table"
+        hint = (
+            "column g belongs to the policy actions[:, g] of goal g: its action values for r_g(s, a) = "
+            "(1 - gamma) P[s, a, g] (one Bellman step from goal_values), divided by their mean over (s, a); "
+            "where that mean is 0 the whole column is 0 and stays 0 (0 / 0 rule of CONVENTIONS.md)"
+        )
+        got = student.call("ratio_step", P, actions, gamma, shown=shown)
+        got = fb.array(got, checked=shown, name="R", shape=want.shape, hint=hint)
+        fb.close(
+            got,
+            want,
+            checked=shown,
+            name="R",
+            labels=("s", "a", "g"),
+            atol=1e-9,
+            rtol=1e-8,
+            expected_from="gridworlds.exact.discounted_occupancy of each goal's policy",
+            hint=hint,
+        )
 
 
 def _collect(student, actions: np.ndarray, epsilon: float, seed: int, n: int = 300, length: int = 30):

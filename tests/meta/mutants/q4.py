@@ -253,6 +253,21 @@ def ratio_step(P, actions, gamma):
         cause="a graded part must compute this itself",
     ),
     M(
+        "q4-ratio-step-nan-at-unreached-goal",
+        "q4",
+        "policy",
+        "ratio_step divides by m without the 0 / 0 rule: nan in the column of a goal that nothing reaches",
+        edits=(
+            (
+                "ratio_step",
+                "return np.divide(Q, m, out=np.zeros_like(Q), where=m > 0)"
+                "  # m = 0 only where the whole column is 0: 0 / 0 -> 0",
+                "return Q / m",
+            ),
+        ),
+        cause="0 / 0 rule",
+    ),
+    M(
         "q4-collect-fixed-seed",
         "q4",
         "policy",
@@ -374,7 +389,8 @@ def ratio_step(P, actions, gamma):
     rhs = (1.0 - gamma) * np.transpose(P_goal[:, np.arange(S), np.arange(S)])[:, :, None]  # (G, S, 1)
     V = np.linalg.solve(systems, rhs)[:, :, 0].T  # (S, G)
     Q = (1.0 - gamma) * P + gamma * np.einsum("sax,xg->sag", P, V)
-    return Q / Q.mean(axis=(0, 1), keepdims=True)
+    m = Q.mean(axis=(0, 1), keepdims=True)
+    return np.where(m > 0, Q / np.where(m > 0, m, 1.0), 0.0)
 """,
         },
     ),
