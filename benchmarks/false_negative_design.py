@@ -270,3 +270,118 @@ def write_notes(table: str, notes: Path) -> None:
     head, rest = text.split(START, 1)
     _, tail = rest.split(END, 1)
     notes.write_text(f"{head}{START}\n{table}\n{END}{tail}")
+
+
+# -- training tests: the criteria of each simulated grading, from the learned tables ---------------------------------
+def _q3_criteria(parametrisation: str) -> Callable[[list[np.ndarray]], dict[str, tuple[float, float, int]]]:
+    """corr >= thr, |offset| <= thr, excess <= thr of test_q3_critic.check_training, as (value, threshold, sign)."""
+
+    def criteria(tables: list[np.ndarray]) -> dict[str, tuple[float, float, int]]:
+        t = _module("test_q3_critic")
+        _, _, _, p_sa, M, m, logR = t.train_problem()
+        target = t.TRAIN_TARGETS[parametrisation]
+        table = tables[0]
+        w = p_sa[:, :, None] * (M + m[None, None, :])
+        offset = float(np.sum(w * (table - logR)) / w.sum())
+        corr = float(np.corrcoef(table.ravel(), logR.ravel())[0, 1])
+
+        def bce(f: np.ndarray) -> float:
+            sp = t._softplus
+            return float(np.sum(p_sa[:, :, None] * M * sp(-f)) + np.sum(p_sa[:, :, None] * m[None, None, :] * sp(f)))
+
+        return {
+            "corr": (corr, target["corr"], +1),
+            "|offset|": (abs(offset), target["offset"], -1),
+            "excess": (bce(table) - bce(logR), target["excess"], -1),
+        }
+
+    return criteria
+
+
+def _q7_off_policy(tables: list[np.ndarray]) -> dict[str, tuple[float, float, int]]:
+    t = _module("test_q7_td")
+    _, P, pi_data, d = t.open_problem()
+    S, A = P.shape[:2]
+    q, p_sa = t.engine.goal_distribution(d), t.engine.sa_distribution(d)
+    weights = p_sa[:, :, None] * q[None, None, :]
+    policy = t.exact.target_policy_table(t.directed_policy(S, A), P, t.GAMMA, pi_data)
+    want = t.exact.target_log_ratio(P, policy, q, t.GAMMA)
+    f = tables[0]
+    return {
+        "pearson": (float(t.weighted_pearson(f, want, weights)), 0.97, +1),
+        "mean |error|": (t.weighted_error(f, want, weights), 0.5, -1),
+    }
+
+
+def _q7_optimal(tables: list[np.ndarray]) -> dict[str, tuple[float, float, int]]:
+    t = _module("test_q7_td")
+    _, P, _, d = t.open_problem(1)
+    q, p_sa = t.engine.goal_distribution(d), t.engine.sa_distribution(d)
+    weights = p_sa[:, :, None] * q[None, None, :]
+    want = np.log(t.exact.optimal_goal_q(P, t.GAMMA)) - np.log(q)[None, None, :]
+    f = tables[0]
+    best = t.truth.reach_rate(P, t.exact.optimal_goal_policy(P, t.GAMMA), 6)
+    return {
+        "mean |error|": (t.weighted_error(f, want, weights), 0.4, -1),
+        "reach": (float(t.truth.reach_rate(P, t.truth.greedy_actions(f), 6)), best - 0.02, +1),
+    }
+
+
+def _q7_stitching(tables: list[np.ndarray]) -> dict[str, tuple[float, float, int]]:
+    t = _module("test_q7_td")
+    _, P, _, cross = t.cross_problem()
+    reach = float(t.exact.reach_probability(P, t.truth.greedy_actions(tables[0]), 8)[cross].mean())
+    return {"cross-corridor reach": (reach, 0.95, +1)}
+
+
+def _q7_sr(tables: list[np.ndarray]) -> dict[str, tuple[float, float, int]]:
+    t = _module("test_q7_td")
+    _, P, pi, d = t.open_problem(2)
+    M = t.exact.discounted_occupancy(P, pi, t.GAMMA)
+    p_sa = t.engine.sa_distribution(d)
+    return {"mean TV to M": (float((p_sa * 0.5 * np.abs(tables[0] - M).sum(axis=-1)).sum()), 0.06, -1)}
+
+
+CRITERIA: dict[str, Callable[[list[np.ndarray]], dict[str, tuple[float, float, int]]]] = {
+    "test_q3_train_mlp_learns_log_ratio": _q3_criteria("mlp"),
+    "test_q3_train_inner_product_learns_log_ratio": _q3_criteria("inner_product"),
+    "test_q3_train_l2_learns_log_ratio": _q3_criteria("l2"),
+    "test_q7_off_policy_evaluation_learns_the_target_policy": _q7_off_policy,
+    "test_q7_optimal_control_learns_the_optimal_ratio": _q7_optimal,
+    "test_q7_stitching_reaches_cross_corridor_goals": _q7_stitching,
+    "test_q7_sr_by_td_converges_to_the_exact_occupancy": _q7_sr,
+}
+
+
+def training_margins(test: str, tables_per_grading: list[list]) -> dict | None:
+    """Per criterion of a training test: the values over the simulated gradings, the threshold, the worst value and
+    the margin in standard deviations of the seed-to-seed spread ((mean - threshold) / sd, signed so that larger is
+    safer) with the normal tail of that margin: the designed rate *if* the criterion were normal across seeds."""
+    if test not in CRITERIA:
+        return None
+    values: dict[str, list[float]] = {}
+    thresholds: dict[str, tuple[float, int]] = {}
+    try:
+        for tables in tables_per_grading:
+            if not tables or tables[0] is None:
+                continue
+            for name, (value, threshold, sign) in CRITERIA[test]([np.asarray(x) for x in tables]).items():
+                values.setdefault(name, []).append(value)
+                thresholds[name] = (threshold, sign)
+    except Exception as err:  # the test's helpers changed
+        return {"error": f"{type(err).__name__}: {err}"}
+    out = {}
+    for name, v in values.items():
+        arr, (threshold, sign) = np.asarray(v), thresholds[name]
+        sd = float(arr.std(ddof=1)) if arr.size > 1 else float("nan")
+        margin = sign * (float(arr.mean()) - threshold) / sd if sd > 0 else float("inf")
+        out[name] = {
+            "threshold": threshold,
+            "mean": float(arr.mean()),
+            "sd": sd,
+            "worst": float(arr.min() if sign > 0 else arr.max()),
+            "margin_sd": margin,
+            "normal_tail": float(stats.norm.sf(margin)) if np.isfinite(margin) else 0.0,
+            "n": int(arr.size),
+        }
+    return out

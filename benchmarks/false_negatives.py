@@ -38,6 +38,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 COURSE = Path(__file__).resolve().parents[1]
@@ -84,6 +85,9 @@ def pytest_addoption(parser: pytest.Parser) -> None:
 
 
 _RECORD: dict[str, dict] = {}
+#: The probes that train, and the tables they returned during the current test (one list per simulated grading).
+TRAINING_PROBES = ("train", "td_train")
+_TABLES: list = []
 
 
 def pytest_configure(config: pytest.Config) -> None:
@@ -94,7 +98,12 @@ def pytest_configure(config: pytest.Config) -> None:
     original = sandbox.Submission.run
 
     def run(self, module, probe, timeout=None, **kwargs):  # noqa: ANN001, ANN202 - the wrapped signature
-        return original(self, module, probe, timeout, **shift_seeds(kwargs))
+        value = original(self, module, probe, timeout, **shift_seeds(kwargs))
+        if probe in TRAINING_PROBES and isinstance(value, dict):  # keep the learned table for the margins
+            table = value.get("table")
+            table = table.get("value") if isinstance(table, dict) else table
+            _TABLES.append(np.asarray(table, dtype=np.float64) if table is not None else None)
+        return value
 
     sandbox.Submission.run = run
 
@@ -107,8 +116,10 @@ def pytest_pyfunc_call(pyfuncitem: pytest.Function) -> bool | None:
         return None
     args = {name: pyfuncitem.funcargs[name] for name in pyfuncitem._fixtureinfo.argnames}
     failures, messages, started, runs, statistical = [], {}, time.perf_counter(), 0, False
+    tables = []
     for k in range(n):
         _OFFSET[0], _SEEN[0] = k, False
+        _TABLES.clear()
         try:
             pyfuncitem.obj(**args)
         except (Exception, pytest.fail.Exception) as err:  # Feedback, AssertionError, pytest.fail
@@ -116,6 +127,7 @@ def pytest_pyfunc_call(pyfuncitem: pytest.Function) -> bool | None:
             messages.setdefault(str(err).splitlines()[0][:200] if str(err) else type(err).__name__, k)
         runs += 1
         statistical = statistical or _SEEN[0]
+        tables.append([t.tolist() if t is not None else None for t in _TABLES])
         if not statistical or time.perf_counter() - started > config.getoption("--fn-budget"):
             break
     _OFFSET[0] = 0
@@ -127,6 +139,8 @@ def pytest_pyfunc_call(pyfuncitem: pytest.Function) -> bool | None:
         "messages": messages,
         "seconds": round(time.perf_counter() - started, 2),
     }
+    if any(tables):
+        _RECORD[name]["tables"] = tables  # per grading, the learned tables (the training margins)
     path = config.getoption("--fn-record")
     if path:
         Path(path).write_text(json.dumps(_RECORD, indent=1))
@@ -381,6 +395,12 @@ def measure(family: str, seeds: int, keyword: str | None, budget: float, work: P
     started = time.perf_counter()
     proc = subprocess.run(cmd, cwd=COURSE, capture_output=True, text=True, env=env)
     tests = json.loads(record.read_text()) if record.exists() else {}
+    from false_negative_design import training_margins
+
+    for name, rec in tests.items():  # the learned tables become the criteria's margins (the tables are not kept)
+        tables = rec.pop("tables", None)
+        if tables:
+            rec["margins"] = training_margins(name, tables)
     return {
         "tests": tests,
         "left_out": left_out,
