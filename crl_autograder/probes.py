@@ -382,7 +382,7 @@ def probe_given(
     mod: StudentModule, target: str, module_arg: str, args: list | None = None, kwargs: dict | None = None
 ) -> Any:
     """Given code run on the student's module: ``scaffolding.<target>(*args, <module_arg>=module, **kwargs)`` (e.g.
-    ``loops.exact_ratio_iteration`` with ``policy_module``), so an edited copy of the given code is never graded."""
+    ``loops.exact_ratio_iteration`` with ``module``), so an edited copy of the given code is never graded."""
     import importlib
 
     where, _, name = target.rpartition(".")
