@@ -300,7 +300,7 @@ def crl_grade(course: Path, klass: Path, out: Path, scratch: Path, jobs: int, qu
             killed = True
             proc.wait()
             break
-        time.sleep(0.2)
+        time.sleep(1.0)
     seconds = time.perf_counter() - started
     watch.stop.set()
     watch.join()
@@ -318,17 +318,28 @@ def crl_grade(course: Path, klass: Path, out: Path, scratch: Path, jobs: int, qu
     }
 
 
+_PARSED: dict[tuple[str, int], tuple[int, str] | None] = {}
+
+
 def complete_results(out: Path) -> dict[str, tuple[int, str]]:
-    """``{student: (mtime_ns, sha256)}`` of the results files in ``out`` that hold a finished grading."""
+    """``{student: (mtime_ns, sha256)}`` of the results files in ``out`` that hold a finished grading (each file
+    version parsed once: this is polled while crl-grade runs)."""
     done = {}
     for path in out.glob("*.json"):
         try:
-            data = path.read_bytes()
-            results = json.loads(data)
-        except (OSError, json.JSONDecodeError):
+            mtime = path.stat().st_mtime_ns
+        except OSError:
             continue
-        if results.get("extra_data", {}).get("crl_grade", {}).get("digest"):
-            done[path.stem] = (path.stat().st_mtime_ns, hashlib.sha256(data).hexdigest())
+        key = (str(path), mtime)
+        if key not in _PARSED:
+            try:
+                data = path.read_bytes()
+                finished = json.loads(data).get("extra_data", {}).get("crl_grade", {}).get("digest")
+                _PARSED[key] = (mtime, hashlib.sha256(data).hexdigest()) if finished else None
+            except (OSError, json.JSONDecodeError, AttributeError):
+                continue
+        if _PARSED[key] is not None:
+            done[path.stem] = _PARSED[key]
     return done
 
 
