@@ -336,6 +336,87 @@ def monte_carlo_occupancy(P, pi, gamma, n_samples, rng):
         edits=(("monte_carlo_occupancy", "rows + rng.random(rows.size)", "rows + np.random.random(rows.size)"),),
         cause="not from np.random",
     ),
+    M(
+        "q1-offsets-float",
+        "q1",
+        "sampling",
+        "offsets returned as floats (e.g. from an inverse-CDF formula without a cast)",
+        edits=(
+            (
+                "sample_future_offsets",
+                "return rng.geometric(1.0 - gamma, size=size).astype(np.int64)",
+                "return rng.geometric(1.0 - gamma, size=size).astype(np.float64)",
+            ),
+        ),
+        cause=".astype(np.int64)",
+    ),
+    M(
+        "q1-pairs-stacked-array",
+        "q1",
+        "sampling",
+        "sample_positive_pairs returns one stacked (3, batch_size) array instead of a tuple of three",
+        edits=(
+            (
+                "sample_positive_pairs",
+                "return states[trajectory, anchor], actions[trajectory, anchor], states[trajectory, anchor + offsets]",
+                "return np.stack([states[trajectory, anchor], actions[trajectory, anchor], "
+                "states[trajectory, anchor + offsets]])",
+            ),
+        ),
+        cause="a tuple (states, actions, futures)",
+    ),
+    M(
+        "q1-occupancy-float-counts",
+        "q1",
+        "sampling",
+        "occupancy_from_pairs returns the counts as floats",
+        edits=(
+            ("occupancy_from_pairs", "return M_hat, counts.astype(np.int64)", "return M_hat, counts.astype(float)"),
+        ),
+        cause=".astype(np.int64)",
+    ),
+    M(
+        "q1-mc-counts-not-fractions",
+        "q1",
+        "sampling",
+        "monte_carlo_occupancy returns the counts of the futures, not their fractions (rows sum to n_samples)",
+        edits=(
+            (
+                "monte_carlo_occupancy",
+                "reshape(S, A, S) / n_samples",
+                "reshape(S, A, S).astype(float)",
+            ),
+        ),
+        cause="sum to 1",
+    ),
+    M(
+        "q1-end-bias-array",
+        "q1",
+        "sampling",
+        "trajectory_end_bias returns one numpy array of two numbers instead of a pair of floats",
+        edits=(
+            (
+                "trajectory_end_bias",
+                "return float(min(clipped, 1.0)), float(min(redraw_bias, 1.0))",
+                "return np.array([clipped, redraw_bias])",
+            ),
+        ),
+        cause="a pair (clipped_fraction, redraw_bias)",
+    ),
+    M(
+        "q1-end-bias-assumes-sorted",
+        "q1",
+        "sampling",
+        "the redraw bias walks the lengths in the order given, as if they were sorted (no np.unique / sort)",
+        edits=(
+            (
+                "trajectory_end_bias",
+                "lengths, copies = np.unique(horizons, return_counts=True)",
+                "lengths, copies = horizons, np.ones_like(horizons)",
+            ),
+        ),
+        cause="cannot depend on the order",
+    ),
 ]
 
 ALTERNATIVES: list[M] = [

@@ -274,6 +274,20 @@ def expected_bce(logits, M, p_sa):
         },
         cause="a graded part must compute this itself",
     ),
+    M(
+        "q2-classifier-nan-where-both-zero",
+        "q2",
+        "bayes",
+        "C* = M / (M + m) divided everywhere: NaN (0 / 0) where M + m = 0",
+        edits=(
+            (
+                "bayes_optimal_classifier",
+                "return np.divide(M, total, out=np.zeros_like(M), where=total > 0)",
+                'with np.errstate(invalid="ignore"):\n        return M / total',
+            ),
+        ),
+        cause="never NaN",
+    ),
 ]
 
 ALTERNATIVES: list[M] = [
