@@ -152,7 +152,7 @@ def sampled_negatives_optimum(
     # guided: x_J of one negative of a row with (s, a) follows. Is it always the marginal m?
     # full: per (s, a, g) the expected loss is p_sa (M softplus(-f) + lambda k q softplus(f)), where q[s, a, g] is the
     # full: probability that one negative's future is g given the row's (s, a): condition on whether J is the row's
-    # full: own index. Then f = log M - log(lambda k q) where M > 0, and -inf elsewhere.
+    # full: own index. Then solve for f as for Eq. 10, in logs (-inf where M = 0; no log of 0 elsewhere).
     m = future_marginal(M, p_sa)[None, None, :]
     negatives = M / batch_size + (1.0 - 1.0 / batch_size) * m  # law of x_J given the row's (s, a): own index or not
     logits = np.full(M.shape, -np.inf)
