@@ -268,6 +268,24 @@ def ratio_step(P, actions, gamma):
         cause="0 / 0 rule",
     ),
     M(
+        "q4-collect-explores-other-actions",
+        "q4",
+        "policy",
+        "collect_with_extracted_policy explores over the A - 1 other actions only (greedy action at 1 - epsilon)",
+        {
+            "collect_with_extracted_policy": """
+def collect_with_extracted_policy(env, actions, n_trajectories, length, epsilon, seed):
+    import gridworlds
+
+    A = env.unwrapped.n_actions
+    greedy = np.eye(A)[np.asarray(actions)]
+    table = (1.0 - epsilon) * greedy + epsilon * (1.0 - greedy) / (A - 1)
+    return gridworlds.collect_trajectories(env, table, n_trajectories, length, seed)
+"""
+        },
+        cause="the greedy action has probability 1 - epsilon + epsilon / A",
+    ),
+    M(
         "q4-collect-fixed-seed",
         "q4",
         "policy",
