@@ -44,8 +44,8 @@ def l2_logits(phi: Any, psi: Any, bias: float | Any = 0.0) -> Any:
             f"phi must be (B, d) and psi (B', d) with the same d, got {tuple(phi.shape)} and {tuple(psi.shape)}"
         )
     # TODO (Q5 l2_logits): write this block, then delete the raise below.
-    # Contract: (B, B') of the input's kind (numpy in, numpy out; torch in, differentiable torch out). every entry <=
-    #   bias, also where rounding would make a squared distance slightly negative. no (B, B', d) temporary: B = 2048, B'
+    # Contract: (B, B') of the input's kind (numpy in, numpy out; torch in, differentiable torch out). Every entry <=
+    #   bias, also where rounding would make a squared distance slightly negative. No (B, B', d) temporary: B = 2048, B'
     #   = 1024, d = 128 runs within the grader's 2 GB memory limit.
     # Guide: Eq. 11 with a bias, for all B B' pairs without a (B, B', d) temporary: which parts of a squared distance
     #   depend on one side only? Rounding can make a tiny distance negative. Use only operations that numpy arrays and
@@ -68,8 +68,8 @@ def greedy_action_in_representation(phi_sa: Any, psi_g: Any) -> Any:
     """
     phi_np, psi_np, single = check_representations(phi_sa, psi_g)  # the single form as a batch of one
     # TODO (Q5 greedy_action_in_representation): write this block, then delete the raise below.
-    # Contract: an int (single form) or int64 (S, G) (batch form). ties: the lowest action among those within
-    #   TIE_TOLERANCE (1e-10) of the smallest squared distance. vectorised: S = G = 1000, A = 5, d = 8 finishes within
+    # Contract: an int (single form) or int64 (S, G) (batch form). Ties: the lowest action among those within
+    #   TIE_TOLERANCE (1e-10) of the smallest squared distance. Vectorised: S = G = 1000, A = 5, d = 8 finishes within
     #   10 s (no Python loop over (s, g) pairs).
     # Guide: Sec. 3.2, the actor: by Eq. 11 the argmax of the logit is the nearest phi. Get all squared distances
     #   between every (s, a) and every goal at once and pick the closest action per (s, g). Two actions at the same

@@ -29,7 +29,7 @@ def goal_set_rewards(n_states: int, goal_states: Any) -> np.ndarray:
     """Indicator reward of a set of goal states: ``r[x] = 1`` if ``x`` is in ``goal_states``, else 0; ``(S,)``."""
     goal_states = state_list(goal_states, n_states, "goal_states")
     # TODO (Q6 goal_set_rewards): write this block, then delete the raise below.
-    # Contract: float64 (S,) of 0s and 1s. a goal listed twice is still 1; an empty list gives all zeros.
+    # Contract: float64 (S,) of 0s and 1s. A goal listed twice is still 1; an empty list gives all zeros.
     # Guide: Sec. 4, a collection of good states: the reward is the indicator of the set.
     raise NotImplementedError("Q6 goal_set_rewards is not implemented yet: see the TODO above")
 
@@ -42,7 +42,7 @@ def outcome_rewards(n_states: int, good_states: Any, bad_states: Any) -> np.ndar
     good = state_list(good_states, n_states, "good_states")
     bad = state_list(bad_states, n_states, "bad_states")
     # TODO (Q6 outcome_rewards): write this block, then delete the raise below.
-    # Contract: float64 (S,) in {-1, 0, 1}. a state both good and bad raises a ValueError naming it (before any reward
+    # Contract: float64 (S,) in {-1, 0, 1}. A state both good and bad raises a ValueError naming it (before any reward
     #   is built).
     # Guide: Sec. 4, good (+1) and bad (-1) outcomes; refuse the contradictory input before building the reward.
     raise NotImplementedError("Q6 outcome_rewards is not implemented yet: see the TODO above")
@@ -123,8 +123,8 @@ def self_normalised_standard_error(logits: Any, m: Any, rewards: Any, n_samples:
         raise ValueError("every (s, a) needs a finite logit at some state with m > 0 (else the estimate is 0 / 0)")
     # TODO (Q6 self_normalised_standard_error): write this block, then delete the raise below.
     # Contract: float64 (S, A), exact (no sampling): the delta method's standard error, which falls as 1 / sqrt(K).
-    #   valid for any logits: E_m[exp f] need not be 1 (the critic is not normalised). adding a constant c(s, a) to a
-    #   row of logits changes nothing; finite for logits as large as +-1000. states with m = 0 play no part, whatever
+    #   Valid for any logits: E_m[exp f] need not be 1 (the critic is not normalised). Adding a constant c(s, a) to a
+    #   row of logits changes nothing; finite for logits as large as +-1000. States with m = 0 play no part, whatever
     #   their logit.
     # Guide: the estimate is a ratio N / D of two means of K i.i.d. terms (exp(f) r and exp(f)), so it is not a plain
     #   mean and the plain estimator's formula does not apply. Linearise the ratio around the means of N and D (the

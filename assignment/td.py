@@ -24,7 +24,8 @@ Students write four parts:
 * ``next_actions``: the target policy's next action (greedy for the goal, the data's own, or a fixed policy);
 * ``td_loss``: the loss above on a batch of transitions, for free ``(S, A, G)`` logit tables;
 * ``sr_td_update``: one TD step of the tabular successor representation (an estimate of ``M`` itself, the baseline);
-* ``critical_noise_std``: the noise level in the target logits at which the bootstrap stops contracting.
+* ``critical_noise_std``: the noise level in the target logits at which the greedy bootstrap over tied actions
+  stops contracting.
 
 The training loops that call them are given (``crl_compare.td``): they sample the batches, keep the Polyak-averaged
 target table and decay the learning rate.
@@ -38,7 +39,7 @@ import numpy as np
 import torch
 from torch.nn import functional as F
 
-from crl_compare.td import check_batch, check_target
+from scaffolding.td import check_batch, check_target
 
 
 # -- Q7.1 the target policy's next action ----------------------------------------------------------------------------
@@ -71,9 +72,10 @@ def next_actions(
     )
     policy = check_target(target, table.shape, rng)  # None for "greedy" and "data", else an (S, A) / (S, G, A) table
     # TODO (Q7 next_actions): write this block, then delete the raise below.
-    # Contract: int64 (B,) in [0, A). "greedy": a deterministic function of target_logits[s'_i, :, g_i], ties to the
-    #   lowest action; "data": data_actions unchanged; a policy table: a'_i has law pi(. | s'_i) or pi(. | s'_i, g_i),
-    #   independently for each i.
+    # Contract: int64 (B,) in [0, A). "greedy": a'_i is the lowest action index among those whose logit
+    #   target_logits[s'_i, a, g_i] equals the row's largest exactly (no tolerance: a logit larger by 1e-12 wins).
+    #   "data": data_actions unchanged. A policy table: a'_i has law pi(. | s'_i) for (S, A), or pi(. | s'_i, g_i) for
+    #   (S, G, A), drawn with rng independently for each i.
     # Guide: the greedy target is what makes the fixed point the optimal policy's ratio (notes, Sec. 4); the data's
     #   action gives SARSA, the data policy's ratio; for a policy table pick the row of each transition (an (S, G, A)
     #   table is indexed by the goal too) and draw from it for all i at once.
@@ -120,9 +122,9 @@ def td_loss(
         same_shape=target_logits,
     )
     # TODO (Q7 td_loss): write this block, then delete the raise below.
-    # Contract: a scalar torch tensor equal to the formula in the docstring (the mean over the B transitions); its
-    #   gradient reaches logits only: target_logits.grad stays None even if target_logits requires grad. finite for
-    #   logits as large as +-30.
+    # Contract: a scalar torch tensor equal to the formula in the docstring (the mean over the B transitions); Its
+    #   gradient reaches logits only: target_logits.grad stays None even if target_logits requires grad. Finite and
+    #   equal to the formula for logits as large as +-1000 (target logits up to 5).
     # Guide: three classification terms per transition (notes Eq. TD-3): the next state is a positive of weight 1 -
     #   gamma; the random goal is a positive of weight gamma w and a negative of weight 1. The weight w reads the target
     #   table at (s', a', g) and is exponentiated; treat it as a constant (a label), or the loss is no longer the
@@ -177,24 +179,36 @@ def sr_td_update(
 
 
 # -- Q7.4 understanding: when does the bootstrap stop contracting? ---------------------------------------------------
-def critical_noise_std(gamma: float) -> float:
-    """The noise level at which the TD recursion stops contracting (notes Sec. 6.7).
+def critical_noise_std(gamma: float, n_ties: int = 1) -> float:
+    """The noise level at which the greedy TD recursion stops contracting (notes Sec. 6.7).
 
-    Suppose the target table's logits carry independent zero-mean Gaussian noise of standard deviation ``sigma``.
-    The bootstrap weight ``exp(f_target)`` is then, on average, ``kappa(sigma)`` times its noise-free value, so the
-    recursion (Eq. TD-1) behaves as if its discount were ``gamma * kappa(sigma)``. Return the ``sigma`` at which
-    ``gamma * kappa(sigma) = 1``.
+    Take a goal whose next state ``s'`` has ``n_ties`` actions with exactly the same noise-free target logit ``f``,
+    and suppose the target table's logits carry independent zero-mean Gaussian noise of standard deviation ``sigma``
+    (one independent draw per action). The greedy target reads the bootstrap weight ``exp(f_target(s', a', g))`` at
+    the action with the largest *noisy* logit, so on average the weight is ``kappa(sigma)`` times its noise-free
+    value ``exp(f)``, and the recursion (Eq. TD-1) behaves as if its discount were ``gamma * kappa(sigma)``. Return
+    the ``sigma > 0`` at which ``gamma * kappa(sigma) = 1``. With ``n_ties = 1`` there is no choice to make and this
+    is the single-action case of the notes.
 
     Args:
         gamma: discount in ``(0, 1)``.
+        n_ties: the number of tied actions, an integer ``>= 1``.
 
     Returns:
         float ``sigma > 0``.
     """
     if isinstance(gamma, bool) or not isinstance(gamma, (int, float, np.floating)) or not 0.0 < float(gamma) < 1.0:
         raise ValueError(f"gamma must be a number in (0, 1), got {gamma!r}")
+    if isinstance(n_ties, bool) or not isinstance(n_ties, (int, np.integer)) or n_ties < 1:
+        raise ValueError(f"n_ties must be an integer >= 1 (the number of tied actions), got {n_ties!r}")
+    gamma, n_ties = float(gamma), int(n_ties)
     # TODO (Q7 critical_noise_std): write this block, then delete the raise below.
-    # Contract: a Python float > 0 for every gamma in (0, 1); it decreases as gamma grows and tends to 0 as gamma -> 1.
-    # Guide: noise on the logits changes the bootstrapped weight exp(f) on average, by a factor that depends only on
-    #   sigma (notes Sec. 6.7). The bootstrap stops contracting when gamma times that factor reaches 1.
+    # Contract: a Python float > 0 with gamma * kappa(sigma) = 1 to a relative 1e-6 in sigma, for every gamma in (0, 1)
+    #   and n_ties from 1 to 10 (not a first-order or Monte Carlo approximation). n_ties = 1 gives the single-action
+    #   value of the notes.
+    # Guide: kappa(sigma) is the mean of exp(sigma Y), where Y is the largest of n_ties independent standard normals.
+    #   What is the law of Y (write its CDF first)? The mean has no closed form for most n_ties: compute it by numerical
+    #   integration, accurately (a Monte Carlo mean is far too noisy for 1e-6), then solve gamma * kappa(sigma) = 1 for
+    #   sigma with a bracketing root finder. Where is gamma * kappa below 1, and what value of sigma is surely large
+    #   enough (compare Y with a single normal)?
     raise NotImplementedError("Q7 critical_noise_std is not implemented yet: see the TODO above")

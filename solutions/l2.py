@@ -43,8 +43,8 @@ def l2_logits(phi: Any, psi: Any, bias: float | Any = 0.0) -> Any:
         )
     # BEGIN SOLUTION
     # contract: (B, B') of the input's kind (numpy in, numpy out; torch in, differentiable torch out).
-    # contract: every entry <= bias, also where rounding would make a squared distance slightly negative.
-    # contract: no (B, B', d) temporary: B = 2048, B' = 1024, d = 128 runs within the grader's 2 GB memory limit.
+    # contract: Every entry <= bias, also where rounding would make a squared distance slightly negative.
+    # contract: No (B, B', d) temporary: B = 2048, B' = 1024, d = 128 runs within the grader's 2 GB memory limit.
     # guided: Eq. 11 with a bias, for all B B' pairs without a (B, B', d) temporary: which parts of a squared
     # guided: distance depend on one side only? Rounding can make a tiny distance negative. Use only operations that
     # guided: numpy arrays and torch tensors share, so one code serves both.
@@ -72,8 +72,8 @@ def greedy_action_in_representation(phi_sa: Any, psi_g: Any) -> Any:
     phi_np, psi_np, single = check_representations(phi_sa, psi_g)  # the single form as a batch of one
     # BEGIN SOLUTION
     # contract: an int (single form) or int64 (S, G) (batch form).
-    # contract: ties: the lowest action among those within TIE_TOLERANCE (1e-10) of the smallest squared distance.
-    # contract: vectorised: S = G = 1000, A = 5, d = 8 finishes within 10 s (no Python loop over (s, g) pairs).
+    # contract: Ties: the lowest action among those within TIE_TOLERANCE (1e-10) of the smallest squared distance.
+    # contract: Vectorised: S = G = 1000, A = 5, d = 8 finishes within 10 s (no Python loop over (s, g) pairs).
     # guided: Sec. 3.2, the actor: by Eq. 11 the argmax of the logit is the nearest phi. Get all squared distances
     # guided: between every (s, a) and every goal at once and pick the closest action per (s, g). Two actions at
     # guided: the same distance in exact arithmetic can come out of any floating-point formula a few 1e-16 apart,

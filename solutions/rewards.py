@@ -28,7 +28,7 @@ def goal_set_rewards(n_states: int, goal_states: Any) -> np.ndarray:
     goal_states = state_list(goal_states, n_states, "goal_states")
     # BEGIN SOLUTION
     # contract: float64 (S,) of 0s and 1s.
-    # contract: a goal listed twice is still 1; an empty list gives all zeros.
+    # contract: A goal listed twice is still 1; an empty list gives all zeros.
     # guided: Sec. 4, a collection of good states: the reward is the indicator of the set.
     # full: r = np.zeros(n_states); r[goal_states] = 1.0.
     r = np.zeros(n_states)
@@ -46,7 +46,7 @@ def outcome_rewards(n_states: int, good_states: Any, bad_states: Any) -> np.ndar
     bad = state_list(bad_states, n_states, "bad_states")
     # BEGIN SOLUTION
     # contract: float64 (S,) in {-1, 0, 1}.
-    # contract: a state both good and bad raises a ValueError naming it (before any reward is built).
+    # contract: A state both good and bad raises a ValueError naming it (before any reward is built).
     # guided: Sec. 4, good (+1) and bad (-1) outcomes; refuse the contradictory input before building the reward.
     # full: both = np.intersect1d(good, bad); raise ValueError if both.size; r = zeros; r[good] = 1; r[bad] = -1.
     both = np.intersect1d(good, bad)
@@ -145,9 +145,9 @@ def self_normalised_standard_error(logits: Any, m: Any, rewards: Any, n_samples:
         raise ValueError("every (s, a) needs a finite logit at some state with m > 0 (else the estimate is 0 / 0)")
     # BEGIN SOLUTION
     # contract: float64 (S, A), exact (no sampling): the delta method's standard error, which falls as 1 / sqrt(K).
-    # contract: valid for any logits: E_m[exp f] need not be 1 (the critic is not normalised).
-    # contract: adding a constant c(s, a) to a row of logits changes nothing; finite for logits as large as +-1000.
-    # contract: states with m = 0 play no part, whatever their logit.
+    # contract: Valid for any logits: E_m[exp f] need not be 1 (the critic is not normalised).
+    # contract: Adding a constant c(s, a) to a row of logits changes nothing; finite for logits as large as +-1000.
+    # contract: States with m = 0 play no part, whatever their logit.
     # guided: the estimate is a ratio N / D of two means of K i.i.d. terms (exp(f) r and exp(f)), so it is not a
     # guided: plain mean and the plain estimator's formula does not apply. Linearise the ratio around the means of N
     # guided: and D (the delta method): which single i.i.d. term's mean does N / D then behave like, and what is its

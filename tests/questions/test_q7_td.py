@@ -10,16 +10,34 @@ with free logit tables on maps of 9 states, so each check takes about a second.
 from __future__ import annotations
 
 import numpy as np
+import problems
 import pytest
 
 import gridworlds
 from crl_autograder import feedback as fb
-from crl_autograder import problems, truth
-from crl_compare import td as engine
 from gridworlds import DOWN, LEFT, RIGHT, STAY, UP, exact
+from gridworlds import exact as truth
 from gridworlds.metrics import weighted_pearson
+from scaffolding import td as engine
 
 pytestmark = pytest.mark.question("q7")
+
+#: Submissions whose td.py worker has been started (see ``warm_worker``).
+_WARM: set[int] = set()
+
+
+@pytest.fixture(autouse=True)
+def warm_worker(student):
+    """The worker imports td.py, and torch with it, on its first call; on a loaded machine that alone can take more
+    than a call's 20 s. Import it once with a long timeout, whichever Q7 test runs first; a failure here is left to
+    the test's own call, which reports it."""
+    if id(student.submission) not in _WARM:
+        _WARM.add(id(student.submission))
+        try:
+            student.probe("ping", shown="importing td.py", timeout=120)
+        except fb.Feedback:
+            pass
+
 
 GAMMA = 0.9
 #: Training settings of the checks (a free 9 x 5 x 9 table; a larger rate than the four_rooms default).
@@ -152,7 +170,77 @@ def test_q7_next_actions_follow_a_fixed_policy(student):
             labels=("s'", "a'"),
             atol=0,
             rtol=0,
-            hint="draw a'_i from the row pi[s'_i] (not pi[s_i], not the data)",
+            hint="draw a'_i from the row pi[s'_i] (not pi[s_i], not the data)"
+            + (
+                ", with one uniform draw per transition (independently for each i, not one draw for the batch)"
+                if np.any(freq.max(axis=1) == 1.0)
+                else ""
+            ),
+        )
+
+
+@pytest.mark.points(0.5)
+def test_q7_next_actions_greedy_needs_an_exact_tie(student):
+    """target="greedy" breaks only exact ties: a logit larger by 1e-12 (or 1e-9) wins over a lower index."""
+    S, A = 3, 4
+    table = _random_table(S, A, 2)
+    table[0, :, 1] = [0.3, 0.3 + 1e-12, 0.3, -1.0]  # action 1 is larger by 1e-12: no tie
+    table[1, :, 2] = [2.0, 2.0 + 1e-9, 1.0, 2.0 + 1e-9]  # actions 1 and 3 tie exactly; action 0 is 1e-9 below
+    table[2, :, 0] = [-5.0, -5.0, -5.0, -5.0]  # an exact four-way tie
+    s_next, g = np.array([0, 1, 2]), np.array([1, 2, 0])
+    shown = "next_actions(table (3, 4, 3), next_states=[0, 1, 2], goals=[1, 2, 0], target='greedy') with near-ties"
+    got = fb.array(
+        student.call("next_actions", table, s_next, g, np.zeros(3, dtype=np.int64), "greedy", shown=shown),
+        checked=shown,
+        name="a'",
+        shape=(3,),
+        kind="i",
+    )
+    fb.equal(
+        got,
+        np.array([1, 1, 0]),
+        checked=shown,
+        name="a'",
+        labels=("i",),
+        inputs="rows [0.3, 0.3 + 1e-12, 0.3, -1], [2, 2 + 1e-9, 1, 2 + 1e-9], [-5, -5, -5, -5]",
+        hint="only an exact tie goes to the lowest index: no tolerance (np.isclose, a rounding) in the greedy target",
+    )
+
+
+@pytest.mark.points(0.5)
+def test_q7_next_actions_follow_a_goal_conditioned_policy(student):
+    """A (S, G, A) policy table: a'_i ~ pi(. | s'_i, g_i), the goal's row at the next state (5 standard errors)."""
+    S, A, n = 2, 3, 15000
+    pi = np.array([[[0.6, 0.3, 0.1], [0.1, 0.1, 0.8]], [[0.2, 0.2, 0.6], [0.5, 0.5, 0.0]]])  # [s', g, a]
+    pairs = [(0, 0), (0, 1), (1, 0), (1, 1)]
+    s_next = np.repeat([p[0] for p in pairs], n)
+    g = np.repeat([p[1] for p in pairs], n)
+    table = np.random.default_rng(7).normal(size=(S, A, S))
+    shown = (
+        f"next_actions(table, next_states, goals ({n} transitions per (s', g)), data_actions=0, target=pi (2, 2, 3))"
+    )
+    got = fb.array(
+        student.call(
+            "next_actions", table, s_next, g, np.zeros(len(g), dtype=np.int64), pi, {"__rng__": 8}, shown=shown
+        ),
+        checked=shown,
+        name="a'",
+        shape=(len(g),),
+        kind="i",
+    )
+    freq = np.stack([np.bincount(got[(s_next == s) & (g == k)], minlength=A)[:A] / n for s, k in pairs])
+    want = np.stack([pi[s, k] for s, k in pairs])
+    se = np.sqrt(want * (1 - want) / n) + 1e-12
+    if np.any(np.abs(freq - want) > 5 * se + 1e-9):
+        fb.close(
+            freq,
+            want,
+            checked=shown + ": frequency of each action for each (s', g)",
+            name="freq",
+            labels=("(s', g)", "a'"),
+            atol=0,
+            rtol=0,
+            hint="a goal-conditioned table is indexed [s'_i, g_i]: draw a'_i from pi[s'_i, g_i]",
         )
 
 
@@ -273,6 +361,27 @@ def test_q7_td_loss_bootstrap_weight_is_constant(student):
         )
 
 
+@pytest.mark.points(0.5)
+def test_q7_td_loss_stable_at_large_logits(student):
+    """td_loss stays finite and equal to its formula when the logits reach +-1000 (the stable softplus)."""
+    logits, target, batch = loss_case(14)
+    logits = np.clip(logits * 500.0, -1000.0, 1000.0)  # most entries at +-1000
+    shown = "td_loss(logits (5, 3, 5) with entries up to +-1000, target_logits ~ N(0, 1), B=12 transitions, gamma=0.9)"
+    out = _loss_probe(student, logits, target, batch, 0.9, shown)
+    value = float(np.ravel(out["value"])[0])
+    want, _ = loss_truth(logits, target, batch, 0.9)
+    fb.close(
+        value,
+        want,
+        checked=shown,
+        name="loss",
+        atol=1e-9,
+        rtol=1e-7,
+        hint="-log sigmoid(x) = softplus(-x) and -log(1 - sigmoid(x)) = softplus(x): use the stable form "
+        "(F.softplus), not log(sigmoid) or log(1 + exp), which give log(0) or exp overflow at +-1000",
+    )
+
+
 # -- Q7.3 sr_td_update -----------------------------------------------------------------------------------------------
 def sr_truth(M, s, a, sn, an, gamma, lr):
     """The TD step by its definition: a loop over (s, a) pairs, each moved by lr times the mean of its errors."""
@@ -295,6 +404,8 @@ def test_q7_sr_td_update_matches_its_definition(student):
     s[:4], a[:4] = 1, 0  # (1, 0) four times
     sn, an = rng.integers(S, size=B), rng.integers(A, size=B)
     shown = "sr_td_update(M (4, 2, 4), a batch of 10 transitions with (s, a) = (1, 0) four times, gamma=0.8, lr=0.5)"
+    unvisited = np.ones((S, A), dtype=bool)
+    unvisited[s, a] = False
     got = fb.array(
         student.call("sr_td_update", M, s, a, sn, an, 0.8, 0.5, shown=shown),
         checked=shown,
@@ -311,12 +422,36 @@ def test_q7_sr_td_update_matches_its_definition(student):
         rtol=1e-9,
         expected_from="delta_i = (1-gamma) onehot(s'_i) + gamma M[s'_i, a'_i] - M[s_i, a_i]",
         hint="a pair that occurs k times moves by lr times the mean of its k errors (indexed += keeps only one "
-        "of the repeats); compute every error from the input table",
+        "of the repeats); compute every error from the input table"
+        + (
+            "; rows of unvisited pairs stay as they are (a pair with no transition has no mean: 0 / 0)"
+            if not np.array_equal(got[unvisited], M[unvisited])
+            else ""
+        ),
     )
 
 
+@pytest.mark.points(0.5)
+def test_q7_sr_td_update_leaves_its_input_unchanged(student):
+    """sr_td_update returns a new table: the caller's M is not modified."""
+    rng = np.random.default_rng(22)
+    S, A, B = 4, 2, 6
+    M = rng.dirichlet(np.ones(S), size=(S, A))
+    s, a, sn, an = rng.integers(S, size=B), rng.integers(A, size=B), rng.integers(S, size=B), rng.integers(A, size=B)
+    shown = "sr_td_update(M (4, 2, 4), a batch of 6 transitions, gamma=0.8, lr=0.5), then the caller's M"
+    out = student.probe("call_inputs", shown=shown, func="sr_td_update", args=[M, s, a, sn, an, 0.8, 0.5])
+    fb.array(out["value"], checked=shown, name="the new M", shape=(S, A, S))
+    if 0 in out["changed"]:
+        raise fb.fail(
+            shown,
+            expected="the input table unchanged (the loop keeps it, e.g. for its Polyak average)",
+            got="the input table was modified in place",
+            hint="start from a copy (M + lr * ..., or M.copy()) instead of writing into M",
+        )
+
+
 # -- exact checks: off-policy evaluation, optimal control, stitching ---------------------------------------------------
-@pytest.mark.points(2)
+@pytest.mark.points(1.5)
 def test_q7_off_policy_evaluation_learns_the_target_policy(student):
     """Uniform data, a fixed target policy (mostly right): the TD logits match log(M^target / q), not the data's."""
     env, P, pi_data, d = open_problem()
@@ -326,10 +461,8 @@ def test_q7_off_policy_evaluation_learns_the_target_policy(student):
     f = train(student, d, pi_target, shown)
     q, p_sa = engine.goal_distribution(d), engine.sa_distribution(d)
     weights = p_sa[:, :, None] * q[None, None, :]
-    want = engine.log_ratio(
-        engine.target_occupancy(P, engine.target_policy_table(pi_target, P, GAMMA, pi_data), GAMMA), q
-    )
-    data_ratio = engine.log_ratio(exact.discounted_occupancy(P, pi_data, GAMMA), q)
+    want = exact.target_log_ratio(P, exact.target_policy_table(pi_target, P, GAMMA, pi_data), q, GAMMA)
+    data_ratio = exact.target_log_ratio(P, exact.target_policy_table("data", P, GAMMA, pi_data), q, GAMMA)
     r_target, r_data = weighted_pearson(f, want, weights), weighted_pearson(f, data_ratio, weights)
     err_target, err_data = weighted_error(f, want, weights), weighted_error(f, data_ratio, weights)
     inputs = "open 3x3, uniform data (400 x 20), gamma 0.9, target pi: 60% right, 20% down, 5% each other move"
@@ -351,7 +484,7 @@ def weighted_error(f: np.ndarray, want: np.ndarray, weights: np.ndarray) -> floa
     return float((weights[mask] * np.abs(f[mask] - want[mask])).sum())
 
 
-@pytest.mark.points(2)
+@pytest.mark.points(1)
 def test_q7_optimal_control_learns_the_optimal_ratio(student):
     """Greedy next actions: the logits match log(Q* / q) and the greedy policy reaches goals like the optimal one."""
     env, P, pi_data, d = open_problem(1)
@@ -376,7 +509,7 @@ def test_q7_optimal_control_learns_the_optimal_ratio(student):
         )
 
 
-@pytest.mark.points(2)
+@pytest.mark.points(1)
 def test_q7_stitching_reaches_cross_corridor_goals(student):
     """Two corridor families that meet at one cell: the TD critic's greedy policy reaches the cross-corridor goals."""
     env, P, d, cross = cross_problem()
@@ -401,22 +534,26 @@ def test_q7_stitching_reaches_cross_corridor_goals(student):
 
 
 # -- Q7.4 understanding: the noise level at which the bootstrap stops contracting ------------------------------------
-@pytest.mark.points(1)
-def test_q7_critical_noise_std(student):
-    """critical_noise_std(gamma): the sigma at which gamma E[exp(f + eps)] / exp(f) = 1 for eps ~ N(0, sigma^2)."""
+def _noise_std(student, gamma: float, n_ties: int) -> float:
+    shown = f"critical_noise_std({gamma}, n_ties={n_ties})"
+    got = student.call("critical_noise_std", gamma, n_ties, shown=shown)
+    if isinstance(got, bool) or not isinstance(got, float) or not np.isfinite(got) or got <= 0:
+        raise fb.fail(shown, expected="a Python float sigma > 0", got=fb.type_name(got), hint="return float(sigma)")
+    return got
+
+
+@pytest.mark.points(0.5)
+def test_q7_critical_noise_std_single_action(student):
+    """n_ties = 1: the sigma at which gamma E[exp(eps)] = 1 for eps ~ N(0, sigma^2) (the notes' closed form)."""
     rng = np.random.default_rng(31)
     for gamma in (0.5, 0.9, 0.99):
-        shown = f"critical_noise_std({gamma})"
-        got = student.call("critical_noise_std", gamma, shown=shown)
-        if isinstance(got, bool) or not isinstance(got, (int, float)):
-            raise fb.fail(shown, expected="a float", got=fb.type_name(got))
-        # The law, by simulation: with this sigma the noise must inflate the bootstrap by exactly 1 / gamma.
-        eps = rng.normal(scale=max(float(got), 1e-12), size=400_000)
+        got = _noise_std(student, gamma, 1)
+        eps = rng.normal(scale=got, size=400_000)
         inflation = float(np.exp(eps).mean())
         fb.close(
-            float(got),
+            got,
             float(np.sqrt(2 * np.log(1 / gamma))),
-            checked=shown,
+            checked=f"critical_noise_std({gamma}, n_ties=1)",
             name="sigma",
             atol=1e-9,
             rtol=1e-7,
@@ -424,3 +561,26 @@ def test_q7_critical_noise_std(student):
             hint=f"with your sigma, gamma * mean(exp(eps)) is {gamma * inflation:.4f} by simulation, not 1: the mean "
             "of exp(eps) for eps ~ N(0, sigma^2) is exp(sigma^2 / 2)",
         )
+
+
+@pytest.mark.points(0.5)
+def test_q7_critical_noise_std_tied_actions_by_simulation(student):
+    """n_ties >= 2: with the returned sigma, a simulated greedy bootstrap over the tied actions is inflated by exactly
+    1 / gamma (the largest of n_ties noisy logits is read; 2 million draws, 5 standard errors)."""
+    rng = np.random.default_rng(32)
+    for gamma, n_ties in ((0.8, 3), (0.95, 2)):
+        got = _noise_std(student, gamma, n_ties)
+        weight = np.exp(got * rng.standard_normal((2_000_000, n_ties)).max(axis=1))  # exp(noise) at the greedy a'
+        growth = gamma * weight.mean()
+        se = gamma * weight.std() / np.sqrt(len(weight))
+        if abs(growth - 1.0) > 5 * se:
+            raise fb.fail(
+                f"critical_noise_std({gamma}, n_ties={n_ties}) = {got:.6g}: gamma * E[exp(sigma * max_j Z_j)] over "
+                f"{n_ties} i.i.d. standard normals Z_j, by simulation (2 million draws, seed 32)",
+                expected=f"1 (within 5 standard errors, +- {5 * se:.2g})",
+                got=f"{growth:.5f}",
+                hint="the greedy target reads the weight at the action whose noisy logit is largest: the inflation is "
+                "the mean of exp(sigma Y) for Y the largest of n_ties normals, and it is "
+                + ("above" if growth > 1 else "below")
+                + " 1 at your sigma (a first-order expansion in sigma is not the root)",
+            )
