@@ -99,10 +99,8 @@ def test_exercise_points_match_the_registry() -> None:
     text = (NOTES_DIR / "exercises.md").read_text(encoding="utf-8")
     for q in QUESTIONS:
         number = q.id[1:]
-        if q.extra_credit:
-            assert f"Q{number} " in text, f"exercises.md does not mention the extra-credit question Q{number}"
-            continue
-        heading = re.search(rf"^## Q{number}\. .*\((\d+) points\)$", text, re.MULTILINE)
+        suffix = ", extra credit" if q.extra_credit else ""
+        heading = re.search(rf"^## Q{number}\. .*\((\d+) points{suffix}\)$", text, re.MULTILINE)
         assert heading, f"exercises.md has no heading '## Q{number}. ... (N points)'"
         assert int(heading.group(1)) == q.points, (
             f"exercises.md gives Q{number} {heading.group(1)} points in its heading, the registry {q.points}"
