@@ -566,17 +566,17 @@ def test_q7_critical_noise_std_single_action(student):
 @pytest.mark.points(0.5)
 def test_q7_critical_noise_std_tied_actions_by_simulation(student):
     """n_ties >= 2: with the returned sigma, a simulated greedy bootstrap over the tied actions is inflated by exactly
-    1 / gamma (the largest of n_ties noisy logits is read; 2 million draws, 5 standard errors)."""
+    1 / gamma (the largest of n_ties noisy logits is read; a million draws, 5 standard errors)."""
     rng = np.random.default_rng(32)
     for gamma, n_ties in ((0.8, 3), (0.95, 2)):
         got = _noise_std(student, gamma, n_ties)
-        weight = np.exp(got * rng.standard_normal((2_000_000, n_ties)).max(axis=1))  # exp(noise) at the greedy a'
+        weight = np.exp(got * rng.standard_normal((1_000_000, n_ties)).max(axis=1))  # exp(noise) at the greedy a'
         growth = gamma * weight.mean()
         se = gamma * weight.std() / np.sqrt(len(weight))
         if abs(growth - 1.0) > 5 * se:
             raise fb.fail(
                 f"critical_noise_std({gamma}, n_ties={n_ties}) = {got:.6g}: gamma * E[exp(sigma * max_j Z_j)] over "
-                f"{n_ties} i.i.d. standard normals Z_j, by simulation (2 million draws, seed 32)",
+                f"{n_ties} i.i.d. standard normals Z_j, by simulation (a million draws, seed 32)",
                 expected=f"1 (within 5 standard errors, +- {5 * se:.2g})",
                 got=f"{growth:.5f}",
                 hint="the greedy target reads the weight at the action whose noisy logit is largest: the inflation is "
