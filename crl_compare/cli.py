@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import importlib.util
 import json
 import sys
 import time
@@ -43,14 +44,13 @@ from scaffolding import training
 from scaffolding.config import COMPARE, TD, TDConfig, TrainingConfig, config_fields
 
 from . import td
+from .explorer import write_explorer
 from .figures import comparison_figure, td_figure
 from .impl import load_module
 
 
 def _default_impl() -> str:
     """``solutions`` (the reference) where course staff have it installed, ``assignment`` in the student release."""
-    import importlib.util
-
     return "solutions" if importlib.util.find_spec("solutions") is not None else "assignment"
 
 
@@ -264,12 +264,6 @@ def write_outputs(result: dict[str, Any], settings: CompareSettings) -> list[Pat
 
 
 def _write_explorer(out: Path) -> Path:
-    try:
-        from .explorer import write_explorer
-    except ImportError as err:
-        raise ImportError(
-            f"--html needs crl_compare.explorer.write_explorer, which could not be imported ({err})"
-        ) from err
     return Path(write_explorer(out / "tables.npz", out / "metrics.json", out / "explorer.html"))
 
 

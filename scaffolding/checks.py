@@ -96,7 +96,7 @@ def to_numpy(values: Any, name: str) -> np.ndarray:
 
 def check_square_logits(logits: Any) -> Any:
     """``logits`` if it is a square ``(B, B)`` torch tensor with ``B >= 2``."""
-    import torch
+    import torch  # here: the student files that need no torch (sampling.py, bayes.py) import this module too
 
     if not isinstance(logits, torch.Tensor):
         raise TypeError(f"logits must be a torch.Tensor of shape (B, B), got {type(logits).__name__}")

@@ -15,6 +15,8 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+import torch
+from tqdm.auto import tqdm
 
 from .config import TrainingConfig
 
@@ -22,8 +24,6 @@ from .config import TrainingConfig
 def batch_statistics(logits: Any) -> dict[str, float]:
     """Diagnostics of a ``(B, B)`` logit matrix: mean positive (diagonal) and negative (off-diagonal) logit,
     and the class-balanced accuracy ``(frac(diag > 0) + frac(offdiag < 0)) / 2`` of the classifier ``logit > 0``."""
-    import torch
-
     with torch.no_grad():
         batch = logits.shape[0]
         diagonal = torch.diagonal(logits)
@@ -76,9 +76,6 @@ def train_critic(
         ``"step"``, ``"loss"``, ``"logit_pos"``, ``"logit_neg"``, ``"accuracy"`` (``batch_statistics``). The critic
         also carries ``training_seconds`` (wall time) and ``training_config`` (``config``).
     """
-    import torch
-    from tqdm.auto import tqdm
-
     if not isinstance(config, TrainingConfig):
         raise TypeError(f"config must be a TrainingConfig (see resolve_config), got {type(config).__name__}")
     if not callable(sampler):
@@ -117,8 +114,6 @@ def train_critic(
 def _new_critic(module: types.ModuleType, config: TrainingConfig, n_states: int, n_actions: int) -> tuple:
     """``(critic, optimiser, schedule)``: the student's ``Critic`` with weights seeded by ``config.seed`` (without
     touching the caller's torch RNG), Adam, and the linear decay from ``lr`` to ``lr * final_lr_fraction``."""
-    import torch
-
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(config.seed)
         critic = module.Critic(
