@@ -10,12 +10,13 @@ question 1 code), small seeded configurations, and pass margins measured on the 
 from __future__ import annotations
 
 import numpy as np
+import problems
 import pytest
 
 import gridworlds
 from crl_autograder import feedback as fb
-from crl_autograder import problems
 from crl_autograder.sandbox import dataset, exact_sampler
+from gridworlds import exact
 
 pytestmark = pytest.mark.question("q3")
 
@@ -103,6 +104,53 @@ def test_q3_binary_nce_gradient(student):
         rtol=1e-5,
         hint="d/dL_ii of mean_i softplus(-L_ii) is -sigmoid(-L_ii) / B",
     )
+
+
+def _extreme_logits(B: int, seed: int) -> np.ndarray:
+    """A ``(B, B)`` matrix of +-1e4 (random signs), so that sigmoid and exp saturate in float64 everywhere."""
+    return 1e4 * np.random.default_rng(seed).choice([-1.0, 1.0], size=(B, B))
+
+
+def _check_stable(student, func: str, L: np.ndarray, want: float, want_grad: np.ndarray, shown: str, hint: str):
+    got, grad = _loss(student, func, L, shown)
+    if not np.isfinite(got) or abs(got - want) > 1e-9 * abs(want):
+        raise fb.fail(shown, expected=f"{want:.10g} (finite)", got=f"{got!r}", hint=hint)
+    if grad is None or not np.all(np.isfinite(grad)):
+        raise fb.fail(shown, expected="a finite gradient with respect to L", got="nan or inf entries", hint=hint)
+    fb.close(grad, want_grad, checked=shown, name="dloss/dL", labels=("i", "j"), atol=1e-12, rtol=1e-9, hint=hint)
+
+
+@pytest.mark.points(1)
+def test_q3_binary_nce_is_finite_for_huge_logits(student):
+    """binary_nce_loss stays finite and exact for logits of +-1e4 (its contract), value and gradient."""
+    B = 5
+    L = _extreme_logits(B, 46)
+    off = ~np.eye(B, dtype=bool)
+    want = _softplus(-np.diag(L)).mean() + _softplus(L[off]).mean()
+    grad = np.where(off, (L > 0) / (B * (B - 1)), -1.0 * (L < 0) / B)  # sigmoid saturates at 0 or 1 there
+    shown = "binary_nce_loss(L) for a 5x5 tensor L of +-1e4 (random signs, seed 46)"
+    hint = (
+        "-log(sigmoid(x)) underflows to log(0) = -inf once sigmoid(x) rounds to 0 (x below about -745); write the "
+        "positives' and the negatives' losses in a form that cannot underflow"
+    )
+    _check_stable(student, "binary_nce_loss", L, want, grad, shown, hint)
+
+
+@pytest.mark.points(1)
+def test_q3_infonce_is_finite_for_huge_logits(student):
+    """infonce_loss stays finite and exact for logits of +-1e4 (its contract), value and gradient."""
+    B = 5
+    L = _extreme_logits(B, 47)
+    lse = np.logaddexp.reduce(L, axis=1)
+    want = float(np.mean(lse - np.diag(L)))
+    soft = np.exp(L - lse[:, None])
+    grad = (soft - np.eye(B)) / B
+    shown = "infonce_loss(L) for a 5x5 tensor L of +-1e4 (random signs, seed 47)"
+    hint = (
+        "exp(1e4) overflows to inf and the log of a softmax entry of 0 is -inf: compute each row's log-normaliser "
+        "with a stable logsumexp (or a cross-entropy on the logits)"
+    )
+    _check_stable(student, "infonce_loss", L, want, grad, shown, hint)
 
 
 @pytest.mark.points(2)
@@ -254,13 +302,13 @@ def _critic(student, parametrisation: str):
             )
 
 
-@pytest.mark.points(2)
+@pytest.mark.points(1)
 def test_q3_critic_mlp_consistent(student):
     """mlp critic: forward, pairwise and logit_table agree."""
     _critic(student, "mlp")
 
 
-@pytest.mark.points(2)
+@pytest.mark.points(1)
 def test_q3_critic_inner_product_consistent(student):
     """inner_product critic: pairwise = phi @ psi.T, consistent with forward and logit_table."""
     _critic(student, "inner_product")
@@ -380,57 +428,183 @@ def check_training(student, parametrisation: str) -> None:
         raise fb.fail(f"that {shown} learns log R", inputs=inputs, details=details, hint=hint)
 
 
-@pytest.mark.points(2)
+@pytest.mark.points(1)
 def test_q3_train_mlp_learns_log_ratio(student):
     """Training the mlp critic with binary NCE recovers log R (correlation, offset, excess loss)."""
     check_training(student, "mlp")
 
 
-@pytest.mark.points(2)
+@pytest.mark.points(1)
 def test_q3_train_inner_product_learns_log_ratio(student):
     """Training the inner_product critic recovers log R."""
     check_training(student, "inner_product")
 
 
-@pytest.mark.points(2)
+@pytest.mark.points(1)
 def test_q3_train_l2_learns_log_ratio(student):
     """Training the l2 critic (with its bias b) recovers log R."""
     check_training(student, "l2")
 
 
-def _offset_problem(scale: float, seed: int):
-    """Exact ``log R`` (``crl_autograder.truth``) on the 3x3 open grid with a random ``p_sa``, plus a known offset c."""
-    from crl_autograder import truth
-    from gridworlds import exact
+def _offset_problem(scale: float, seed: int, sparse: bool = False):
+    """``(M, p_sa, m, c)``: the exact occupancy of a uniform policy, a random (non-uniform) ``p_sa``, its marginal ``m``
+    and a random per-``(s, a)`` constant ``c ~ N(0, scale^2)``.
 
-    _, P = problems.grid("open", 3, 0.0)
+    Dense: the 3x3 open grid (gamma 0.7), every entry of ``M`` positive. ``sparse``: a random 8-state MDP in which no
+    action leads into state 0 (so ``m[0] = 0``: goal 0 is never a future) and state 1 is absorbing (so ``M[1, a, x] =
+    0`` for ``x != 1``: logits of ``-inf``)."""
+    rng = np.random.default_rng(seed)
+    if sparse:
+        P = problems.random_mdp(8, 3, seed=seed, zeros=0.3)
+        P[:, :, 0] = 0.0
+        P[:, :, 2] += 1e-3  # keep every row a distribution after removing state 0
+        P[1] = 0.0
+        P[1, :, 1] = 1.0
+        P /= P.sum(axis=2, keepdims=True)
+    else:
+        P = problems.grid("open", 3, 0.0)[1]
     S, A = P.shape[:2]
     M = problems.occupancy(P, gridworlds.uniform_policy(S, A), GAMMA)
-    rng = np.random.default_rng(seed)
     p_sa = rng.dirichlet(np.ones(S * A)).reshape(S, A)  # not uniform, so that m is not uniform either
-    c = rng.normal(0.0, scale, size=(S, A))
-    return truth.log_ratio(M, p_sa) + c[:, :, None], exact.marginal(M, p_sa), c
+    return M, p_sa, exact.marginal(M, p_sa), rng.normal(0.0, scale, size=(S, A))
+
+
+def _unseen_goal_logits(table: np.ndarray, m: np.ndarray, seed: int) -> np.ndarray:
+    """``table`` with arbitrary logits (+inf, 1e3, -5) at the goals with ``m = 0``: no loss ever sees them."""
+    table = table.copy()
+    unseen = m == 0
+    table[:, :, unseen] = np.random.default_rng(seed).choice([np.inf, 1e3, -5.0], size=table[:, :, unseen].shape)
+    return table
+
+
+def offset_case(scale: float, seed: int, sparse: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(log R + c, m, c)``: an input of ``infonce_offset`` and its answer (``-inf`` logits where ``M = 0``)."""
+    M, p_sa, m, c = _offset_problem(scale, seed, sparse)
+    table = exact.log_ratio(M, p_sa) + c[:, :, None]
+    return (_unseen_goal_logits(table, m, seed) if sparse else table), m, c
+
+
+def _close_with_infinities(got, want, *, checked: str, name: str, labels, atol: float, rtol: float, hint: str):
+    """``fb.close`` on the finite entries of ``want``, after checking that ``got`` is ``-inf`` exactly where ``want``
+    is (and finite elsewhere)."""
+    got = fb.array(got, checked=checked, name=name, shape=want.shape, finite=False)
+    if np.isnan(got).any():
+        bad = tuple(int(i) for i in np.argwhere(np.isnan(got))[0])
+        raise fb.fail(checked, expected=f"no nan in {name}", got=f"nan at {bad}", hint=hint)
+    fb.equal(
+        np.isneginf(got).astype(np.int64),
+        np.isneginf(want).astype(np.int64),
+        checked=f"{checked}: where {name} is -inf (1) and where it is finite (0)",
+        name=f"isneginf({name})",
+        labels=labels,
+        hint=hint,
+    )
+    finite = np.isfinite(want)
+    fb.close(
+        np.where(finite, got, 0.0),
+        np.where(finite, want, 0.0),
+        checked=checked,
+        name=name,
+        labels=labels,
+        atol=atol,
+        rtol=rtol,
+        hint=hint,
+    )
+
+
+@pytest.mark.points(1)
+def test_q3_infonce_offset_recovers_the_constant(student):
+    """infonce_offset(log R + c, m) returns c: InfoNCE's per-(s, a) constant, from the table and m alone; also with
+    -inf logits (M = 0) and with arbitrary logits at goals that are never a future (m = 0)."""
+    cases = (
+        (offset_case(2.0, seed=71), "log R exact on a 3x3 open grid (gamma=0.7, random p_sa), c ~ N(0, 4)"),
+        (
+            offset_case(2.0, seed=73, sparse=True),
+            "log R exact on a random 8-state MDP (gamma=0.7, random p_sa) where state 1 is absorbing (-inf logits "
+            "where M = 0) and no action leads into state 0 (m[0] = 0; its logits are +inf, 1e3 or -5), c ~ N(0, 4)",
+        ),
+    )
+    for (table, m, c), where in cases:
+        shown = f"infonce_offset(log R + c, m) with {where}"
+        hint = (
+            "E_{g ~ m}[R(s, a, g)] = 1 for every (s, a): average exp(f) with the weights m (not uniformly), let -inf "
+            "logits contribute 0, and leave out the goals with m = 0 whatever their logits (no loss sees them)"
+        )
+        got = student.call("infonce_offset", table, m, shown=shown)
+        got = fb.array(got, checked=shown, name="c", shape=c.shape, hint=hint)
+        fb.close(got, c, checked=shown, name="c", labels=("s", "a"), atol=1e-9, rtol=1e-9, hint=hint)
+
+
+def log_ratio_case(scale: float, seed: int, sparse: bool = False, uniform_q: bool = False):
+    """``((log(M / q) + c, m, q), log R)``: an input of ``infonce_log_ratio`` (negatives from ``q``) and its answer."""
+    M, p_sa, m, c = _offset_problem(scale, seed, sparse)
+    G = M.shape[2]
+    q = np.full(G, 1.0 / G) if uniform_q else np.random.default_rng(seed + 1).dirichlet(np.ones(G))
+    with np.errstate(divide="ignore"):
+        table = np.log(M) - np.log(q)[None, None, :] + c[:, :, None]
+    log_R = exact.log_ratio(M, p_sa)  # -inf where M = 0, also at the goals with m = 0 (0 / 0 rule)
+    return (_unseen_goal_logits(table, m, seed) if sparse else table, m, q), log_R
+
+
+def _row_normalised(table: np.ndarray, weights: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    """``table - log sum_g weights[g] exp(table[..., g])`` over the goals in ``keep`` (``-inf`` elsewhere): what a
+    submission returns if it normalises the rows under ``weights`` and stops there (the grader's diagnosis)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        shifted = table[:, :, keep] + np.log(weights[keep])[None, None, :]
+        offset = np.logaddexp.reduce(shifted, axis=2, keepdims=True)
+    out = np.full(table.shape, -np.inf)
+    out[:, :, keep] = table[:, :, keep] - offset
+    return out
+
+
+def check_log_ratio(student, case, where: str) -> None:
+    (table, m, q), want = case
+    shown = f"infonce_log_ratio(logits, m, q) for a minimiser of InfoNCE with negatives from q: {where}"
+    got = student.call("infonce_log_ratio", table, m, q, shown=shown)
+    hint = (
+        "the softmax of a row compares the positive with negatives drawn from q: work out which ratio that loss "
+        "identifies, up to what, which average removes the row constant, and how to pass from that ratio to M / m. "
+        "-inf where M = 0 and at the goals with m = 0, whatever their logits; exp overflows above about 709"
+    )
+    try:
+        _close_with_infinities(
+            got, want, checked=shown, name="log R", labels=("s", "a", "g"), atol=1e-9, rtol=1e-9, hint=hint
+        )
+    except fb.Feedback as failure:
+        seen = m > 0
+        near = {
+            "the row normaliser of negatives drawn from m (notes 2.5), but here the negatives come from q": (
+                _row_normalised(table, m, seen)
+            ),
+            "a table still relative to q, the negatives' distribution: the answer is the ratio to m": (
+                _row_normalised(table, q, seen)
+            ),
+        }
+        got_array = np.asarray(getattr(got, "array", got), dtype=np.float64) if not isinstance(got, dict) else None
+        for what, candidate in near.items():
+            if got_array is not None and got_array.shape == want.shape:
+                finite = np.isfinite(candidate)
+                with np.errstate(invalid="ignore"):
+                    if np.array_equal(np.isfinite(got_array), finite) and np.allclose(
+                        got_array[finite], candidate[finite], atol=1e-7
+                    ):
+                        raise fb.Feedback(f"{failure}\nDiagnosis: your table is {what}.") from None
+        raise
 
 
 @pytest.mark.points(2)
-def test_q3_infonce_offset_recovers_the_constant(student):
-    """infonce_offset(log R + c, m) returns c: InfoNCE's per-(s, a) constant, from the table and m alone."""
-    table, m, c = _offset_problem(2.0, seed=71)
-    shown = (
-        "infonce_offset(log R + c, m) with log R exact on a 3x3 open grid (gamma=0.7, random p_sa; -inf where M = 0), "
-        "c ~ N(0, 4)"
+def test_q3_infonce_log_ratio_with_negatives_from_q(student):
+    """infonce_log_ratio(f, m, q) returns log R = log(M / m) from a minimiser f of InfoNCE whose negatives were drawn
+    from q (uniform, and random): the exact log R of gridworlds.exact is the truth."""
+    check_log_ratio(
+        student,
+        log_ratio_case(2.0, seed=74, uniform_q=True),
+        "3x3 open grid (gamma=0.7, random p_sa), q uniform over the 9 states, row constants c ~ N(0, 4)",
     )
-    got = fb.array(student.call("infonce_offset", table, m, shown=shown), checked=shown, name="c", shape=c.shape)
-    fb.close(
-        got,
-        c,
-        checked=shown,
-        name="c",
-        labels=("s", "a"),
-        atol=1e-9,
-        rtol=1e-9,
-        hint="E_{g ~ m}[R(s, a, g)] = 1 for every (s, a), so log sum_g m[g] exp(f[s, a, g]) is the constant; "
-        "weight by m (not uniformly) and let -inf logits contribute 0",
+    check_log_ratio(
+        student,
+        log_ratio_case(2.0, seed=75),
+        "3x3 open grid (gamma=0.7, random p_sa), q random (Dirichlet(1), seed 76), row constants c ~ N(0, 4)",
     )
 
 
@@ -483,3 +657,17 @@ def test_q3_step_loss_uses_the_chosen_loss(student):
                 hint="dispatch on the loss argument: infonce_loss(logits, config.logsumexp_penalty) for 'infonce', "
                 "binary_nce_loss(logits) for 'binary_nce'",
             )
+    out = student.probe("step_loss_name", shown="contrastive_step_loss(..., loss='hinge', config)", name="hinge")
+    if out.get("raised") != "ValueError":
+        got = (
+            f"{out['raised']}: {out.get('message')}"
+            if "raised" in out
+            else f"no error: it returned {fb.type_name(out.get('returned'))}"
+        )
+        raise fb.fail(
+            "contrastive_step_loss(critic, states, actions, futures, 'hinge', config) (an unknown loss name)",
+            expected="a ValueError naming the known losses ('binary_nce', 'infonce')",
+            got=got,
+            hint="an unknown loss name is a ValueError (the contract): dispatch on the two names and raise otherwise, "
+            "instead of treating every other name as one of them",
+        )

@@ -193,6 +193,234 @@ def infonce_offset(logits, m):
         },
         cause="weight by m",
     ),
+    # -- v3: every contract clause ------------------------------------------------------------------------------------
+    M(
+        "q3-nce-log-sigmoid",
+        "q3",
+        "critic",
+        "binary NCE written with -log(sigmoid) and -log(1 - sigmoid): inf once sigmoid rounds to 0 or 1",
+        edits=(
+            (
+                "binary_nce_loss",
+                "    negative_sum = F.softplus(logits).sum() - F.softplus(positives).sum()\n"
+                "    return F.softplus(-positives).mean() + negative_sum / (batch * (batch - 1))",
+                "    negative_sum = -torch.log(1 - torch.sigmoid(logits)).sum()"
+                " + torch.log(1 - torch.sigmoid(positives)).sum()\n"
+                "    return -torch.log(torch.sigmoid(positives)).mean() + negative_sum / (batch * (batch - 1))",
+            ),
+        ),
+        cause="cannot underflow",
+    ),
+    M(
+        "q3-infonce-naive-logsumexp",
+        "q3",
+        "critic",
+        "InfoNCE's row normaliser as log(sum(exp(L))): exp overflows at large logits",
+        edits=(
+            (
+                "infonce_loss",
+                "    loss = F.cross_entropy(logits, targets)",
+                "    loss = (torch.log(torch.exp(logits).sum(dim=1)) - torch.diagonal(logits)).mean()",
+            ),
+        ),
+        cause="stable logsumexp",
+    ),
+    M(
+        "q3-infonce-penalty-not-centred",
+        "q3",
+        "critic",
+        "InfoNCE's penalty without the log B inside (as in the original contrastive RL code)",
+        edits=(
+            (
+                "infonce_loss",
+                "centred = torch.logsumexp(logits, dim=1) - math.log(batch)",
+                "centred = torch.logsumexp(logits, dim=1)",
+            ),
+        ),
+        cause="centred at log B",
+    ),
+    M(
+        "q3-infonce-detached",
+        "q3",
+        "critic",
+        "InfoNCE's cross-entropy on detached logits: without the penalty no gradient reaches the critic",
+        edits=(
+            (
+                "infonce_loss",
+                "    loss = F.cross_entropy(logits, targets)",
+                "    loss = F.cross_entropy(logits.detach(), targets)",
+            ),
+        ),
+        cause="do not .detach()",
+    ),
+    M(
+        "q3-pairwise-assumes-square",
+        "q3",
+        "critic",
+        "pairwise built from forward on repeated indices, assuming as many goals as pairs",
+        {
+            "Critic.pairwise": """
+def pairwise(self, states, actions, goals):
+    B = states.shape[0]
+    s, a, g = states.repeat_interleave(B), actions.repeat_interleave(B), goals.repeat(B)
+    return self.forward(s, a, g).reshape(B, B)
+"""
+        },
+        cause="may differ",
+    ),
+    M(
+        "q3-pairwise-no-grad",
+        "q3",
+        "critic",
+        "pairwise computed under torch.no_grad(): the logits carry no gradient and training cannot start",
+        {
+            "Critic.pairwise": """
+def pairwise(self, states, actions, goals):
+    with torch.no_grad():
+        if self.parametrisation == "mlp":
+            return self.mlp_pairwise(states, actions, goals)
+        phi, psi = self.phi(states, actions), self.psi(goals)
+        if self.parametrisation == "inner_product":
+            return phi @ psi.T
+        squared = (phi**2).sum(1)[:, None] - 2.0 * phi @ psi.T + (psi**2).sum(1)[None, :]
+        return self.bias - squared.clamp_min(0.0)
+"""
+        },
+        cause="does not require grad",
+    ),
+    M(
+        "q3-forward-diagonal-of-pairwise",
+        "q3",
+        "critic",
+        "forward as the diagonal of pairwise: O(B^2) time and memory for B logits",
+        {
+            "Critic.forward": """
+def forward(self, states, actions, goals):
+    return torch.diagonal(self.pairwise(states, actions, goals))
+"""
+        },
+        cause="O(B) work",
+    ),
+    M(
+        "q3-step-loss-unknown-is-infonce",
+        "q3",
+        "critic",
+        "contrastive_step_loss treats every name other than binary_nce as infonce (no ValueError)",
+        {
+            "contrastive_step_loss": """
+def contrastive_step_loss(critic, states, actions, futures, loss, config):
+    logits = critic.pairwise(states, actions, futures)
+    if loss == "binary_nce":
+        return binary_nce_loss(logits), logits
+    return infonce_loss(logits, config.logsumexp_penalty), logits
+"""
+        },
+        cause="an unknown loss name is a ValueError",
+    ),
+    M(
+        "q3-offset-overflow",
+        "q3",
+        "critic",
+        "infonce_offset as log(sum(m * exp(f))): exp overflows (and underflows) for large offsets",
+        {
+            "infonce_offset": """
+def infonce_offset(logits, m):
+    logits, m = np.asarray(logits, dtype=np.float64), np.asarray(m, dtype=np.float64)
+    keep = m > 0
+    with np.errstate(over="ignore", divide="ignore"):
+        return np.log((m[keep] * np.exp(logits[:, :, keep])).sum(axis=2))
+"""
+        },
+        cause="exp overflows",
+    ),
+    M(
+        "q3-offset-keeps-unseen-goals",
+        "q3",
+        "critic",
+        "infonce_offset sums over every goal, so a goal with m = 0 and a logit of +inf gives inf + (-inf) = nan",
+        {
+            "infonce_offset": """
+def infonce_offset(logits, m):
+    logits, m = np.asarray(logits, dtype=np.float64), np.asarray(m, dtype=np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        shifted = logits + np.log(m)[None, None, :]
+        top = shifted.max(axis=2, keepdims=True)
+        return (top + np.log(np.exp(shifted - top).sum(axis=2, keepdims=True)))[:, :, 0]
+"""
+        },
+        cause="leave out the goals with m = 0",
+    ),
+    # -- v3: the understanding part infonce_log_ratio ------------------------------------------------------------------
+    M(
+        "q3-log-ratio-normalised-under-m",
+        "q3",
+        "critic",
+        "infonce_log_ratio applies the notes' q = m recipe: subtracts log sum_g m e^f and ignores q",
+        edits=(
+            (
+                "infonce_log_ratio",
+                "    shifted = logits[:, :, future] + np.log(q[future])[None, None, :]  # log(q M / q) + c = log M + c",
+                "    shifted = logits[:, :, future] + np.log(m[future])[None, None, :]",
+            ),
+            (
+                "infonce_log_ratio",
+                "    out[:, :, future] = shifted - offset - np.log(m[future])[None, None, :]  # log M - log m",
+                "    out[:, :, future] = logits[:, :, future] - offset",
+            ),
+        ),
+        cause="here the negatives come from q",
+    ),
+    M(
+        "q3-log-ratio-stops-at-q",
+        "q3",
+        "critic",
+        "infonce_log_ratio removes the row constant under q but returns log(M / q), not log(M / m)",
+        edits=(
+            (
+                "infonce_log_ratio",
+                "    out[:, :, future] = shifted - offset - np.log(m[future])[None, None, :]  # log M - log m",
+                "    out[:, :, future] = logits[:, :, future] - offset",
+            ),
+        ),
+        cause="the answer is the ratio to m",
+    ),
+    M(
+        "q3-log-ratio-overflow",
+        "q3",
+        "critic",
+        "infonce_log_ratio's normaliser as log(sum(q exp(f))) without the maximum: overflows for large row constants",
+        edits=(
+            (
+                "infonce_log_ratio",
+                "    top = shifted.max(axis=2, keepdims=True)\n",
+                "    top = np.zeros(shifted.shape[:2] + (1,))\n",
+            ),
+        ),
+        cause="exp overflows",
+    ),
+    M(
+        "q3-log-ratio-unseen-goals",
+        "q3",
+        "critic",
+        "infonce_log_ratio normalises over every goal with q > 0, including goals with m = 0 and arbitrary logits",
+        {
+            "infonce_log_ratio": """
+def infonce_log_ratio(logits, m, q):
+    logits = np.asarray(logits, dtype=np.float64)
+    m, q = np.asarray(m, dtype=np.float64), np.asarray(q, dtype=np.float64)
+    keep = q > 0
+    shifted = logits[:, :, keep] + np.log(q[keep])[None, None, :]
+    top = shifted.max(axis=2, keepdims=True)
+    with np.errstate(invalid="ignore"):
+        offset = top + np.log(np.exp(shifted - top).sum(axis=2, keepdims=True))
+    out = np.full(logits.shape, -np.inf)
+    future = m > 0
+    out[:, :, future] = logits[:, :, future] - offset + np.log(q[future] / m[future])[None, None, :]
+    return out
+"""
+        },
+        cause="whatever their logits",
+    ),
 ]
 
 ALTERNATIVES: list[M] = [
@@ -226,6 +454,57 @@ def pairwise(self, states, actions, goals):
     if self.parametrisation == "inner_product":
         return torch.einsum("id,jd->ij", phi, psi)
     return self.bias - ((phi[:, None, :] - psi[None, :, :]) ** 2).sum(-1)
+""",
+        },
+    ),
+    M(
+        "q3-alt-v3-parts",
+        "q3",
+        "critic",
+        "forward by einsum; the step loss by a table of losses (KeyError turned into ValueError); infonce_offset and "
+        "infonce_log_ratio with scipy.special.logsumexp and its weights b",
+        {
+            "Critic.forward": """
+def forward(self, states, actions, goals):
+    if self.parametrisation == "mlp":
+        return self.mlp_logits(states, actions, goals)
+    phi, psi = self.phi(states, actions), self.psi(goals)
+    if self.parametrisation == "inner_product":
+        return torch.einsum("bd,bd->b", phi, psi)
+    diff = phi - psi
+    return self.bias - torch.einsum("bd,bd->b", diff, diff)
+""",
+            "contrastive_step_loss": """
+def contrastive_step_loss(critic, states, actions, futures, loss, config):
+    losses = {
+        "binary_nce": lambda L: binary_nce_loss(L),
+        "infonce": lambda L: infonce_loss(L, logsumexp_penalty=config.logsumexp_penalty),
+    }
+    if loss not in losses:
+        raise ValueError(f"unknown loss {loss!r}; expected one of {sorted(losses)}")
+    logits = critic.pairwise(states, actions, futures)
+    return losses[loss](logits), logits
+""",
+            "infonce_offset": """
+def infonce_offset(logits, m):
+    from scipy.special import logsumexp
+
+    logits, m = np.asarray(logits, dtype=np.float64), np.asarray(m, dtype=np.float64)
+    return logsumexp(logits[:, :, m > 0], axis=2, b=m[m > 0])
+""",
+            "infonce_log_ratio": """
+def infonce_log_ratio(logits, m, q):
+    from scipy.special import logsumexp
+
+    logits = np.asarray(logits, dtype=np.float64)
+    m, q = np.asarray(m, dtype=np.float64), np.asarray(q, dtype=np.float64)
+    seen = m > 0
+    f = logits[:, :, seen]
+    # the loss pins f = log(M / q) + c; E_q[M / q] = 1 gives c, and M / m = (M / q) (q / m)
+    c = logsumexp(f, axis=2, b=q[seen], keepdims=True)
+    out = np.full(logits.shape, -np.inf)
+    out[:, :, seen] = f - c + np.log(q[seen]) - np.log(m[seen])
+    return out
 """,
         },
     ),
