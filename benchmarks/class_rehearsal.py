@@ -200,7 +200,7 @@ def _environment(scratch: Path) -> dict:
 
 
 def calibrate(course: Path, mistakes: list[tuple[str, str]], variants: dict, modules: dict, work: Path,
-              scratch: Path, jobs: int) -> dict[tuple[str, str], float]:  # fmt: skip
+              scratch: Path, jobs: int, cache: Path | None = None) -> dict[tuple[str, str], float]:  # fmt: skip
     """Points of each (question, mistake) from a plain ``pytest -k <question>`` on a folder with that module only."""
 
     def one(item: tuple[str, str]) -> tuple[tuple[str, str], float]:
@@ -209,6 +209,10 @@ def calibrate(course: Path, mistakes: list[tuple[str, str]], variants: dict, mod
         folder.mkdir(parents=True)
         (folder / f"{modules[q]}.py").write_text(variants[q][variant])
         results = folder.parent / f"{folder.name}.json"
+        if cache is not None and (cache / results.name).exists():  # calibrated before from the same snapshot
+            results = cache / results.name
+            tests = json.loads(results.read_text())["tests"]
+            return item, float(sum(t["score"] for t in tests if t["tags"][0] == q))
         cmd = [sys.executable, "-B", "-m", "pytest", "tests/questions", f"--impl={folder}", "-k", q, "-q"]
         cmd += [f"--gradescope-json={results}", "-p", "no:cacheprovider", "-p", "no:randomly"]
         subprocess.run(cmd, cwd=course, capture_output=True, env=_environment(scratch), timeout=900)
@@ -344,10 +348,13 @@ def complete_results(out: Path) -> dict[str, tuple[int, str]]:
 
 
 # -- the rehearsal ----------------------------------------------------------------------------------------------------
-def rehearse(size: int, jobs: int, out: Path, questions: list[str] | None = None, kill_fraction: float = 0.5) -> dict:
+def rehearse(size: int, jobs: int, out: Path, questions: list[str] | None = None, kill_fraction: float = 0.5,
+             course: Path | None = None) -> dict:  # fmt: skip
+    """The rehearsal (module docstring); ``course``: an earlier rehearsal's snapshot (and its calibration) to reuse."""
     out.mkdir(parents=True, exist_ok=True)
     scratch = out / "scratch"
-    course = snapshot(COURSE, out / "course")
+    cache = course.parent / "calibration" if course is not None else None
+    course = course if course is not None else snapshot(COURSE, out / "course")
     catalogue, modules, points, hostile = load_course(course)
     if questions:
         modules = {q: modules[q] for q in questions}
@@ -362,7 +369,7 @@ def rehearse(size: int, jobs: int, out: Path, questions: list[str] | None = None
 
     used = sorted({(q, v) for chosen in klass.values() for q, v in chosen.items() if v.startswith("mistake:")})
     t0 = time.perf_counter()
-    calibrated = calibrate(course, used, variants, modules, out / "calibration", out / "calibration", jobs)
+    calibrated = calibrate(course, used, variants, modules, out / "calibration", out / "calibration", jobs, cache)
     calibration_seconds = time.perf_counter() - t0
 
     def expected(q: str, v: str) -> float:
@@ -472,9 +479,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--kill-at", type=float, default=0.5, help="SIGKILL crl-grade at this fraction graded")
     parser.add_argument("--report", help="also write the report (without the per-run details) here")
     parser.add_argument("--keep", action="store_true", help="keep --out (default: removed when the rehearsal passes)")
+    parser.add_argument("--course", help="reuse this snapshot (an earlier rehearsal's OUT/course) and its calibration")
     args = parser.parse_args(argv)
     out = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="crl-rehearsal-"))
-    report = rehearse(args.size, args.jobs, out.resolve(), args.questions, args.kill_at)
+    course = Path(args.course).resolve() if args.course else None
+    report = rehearse(args.size, args.jobs, out.resolve(), args.questions, args.kill_at, course)
     shown = {k: v for k, v in report.items() if k != "runs"}
     print(json.dumps(shown, indent=1))
     if args.report:

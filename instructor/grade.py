@@ -137,6 +137,19 @@ def _write_atomically(path: Path, data: dict) -> None:
     os.replace(part, path)
 
 
+def _test_files(copy: Path, questions: list[str] | None) -> list[str]:
+    """The graded test files pytest collects: all of ``tests/questions``, or with ``questions`` only their files
+    (``test_<q>_*.py``, visible and hidden), so that the other questions' modules (torch, for some) are not even
+    imported: collecting everything cost three times the CPU of collecting two questions."""
+    if questions:
+        files = sorted(
+            str(p.relative_to(copy)) for q in questions for p in (copy / "tests" / "questions").rglob(f"test_{q}_*.py")
+        )
+        if files:
+            return files
+    return ["tests/questions"]
+
+
 def grade_one(
     directory: Path,
     json_path: Path,
@@ -159,7 +172,8 @@ def grade_one(
     (work / "tmp").mkdir(parents=True)
     copy = watch.pristine_copy(work / "grader")
     running = work / "results.json"  # pytest rewrites it after every test; json_path only ever holds final results
-    cmd = [sys.executable, "-I", "-S", "-B", "-c", BOOTSTRAP, json.dumps(watch.python_path), "tests/questions"]
+    cmd = [sys.executable, "-I", "-S", "-B", "-c", BOOTSTRAP, json.dumps(watch.python_path)]
+    cmd += _test_files(copy, questions)
     cmd += [f"--impl={Path(directory).resolve()}", f"--gradescope-json={running}", "-q", "-p", "no:cacheprovider"]
     cmd += [f"--grader-timeout-scale={timeout_scale}", f"--grader-confine={confine}"]
     cmd += ["-k", " or ".join(questions)] if questions else []
