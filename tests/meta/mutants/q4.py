@@ -196,10 +196,10 @@ def greedy_policy(values, tie_tolerance=0.0):
         cause="from the rng argument",
     ),
     M(
-        "q4-rollout-one-at-a-time",
+        "q4-rollout-goal-by-goal",
         "q4",
         "policy",
-        "rollout_goal_reaching simulates one rollout at a time (a Python loop over rollouts and steps)",
+        "rollout_goal_reaching simulates the rollouts of one goal at a time (a loop over goals, then over steps)",
         {
             "rollout_goal_reaching": """
 def rollout_goal_reaching(P, actions, starts, goals, horizon, rng):
@@ -208,12 +208,14 @@ def rollout_goal_reaching(P, actions, starts, goals, horizon, rng):
     starts, goals = np.asarray(starts, dtype=np.int64), np.asarray(goals, dtype=np.int64)
     S = P.shape[0]
     reached = np.zeros(starts.shape, dtype=bool)
-    for b in range(starts.size):
-        s = starts[b]
+    for g in np.unique(goals):
+        rows = np.flatnonzero(goals == g)
+        current = starts[rows].copy()
         for _ in range(horizon):
-            s = min(int(np.searchsorted(np.cumsum(P[s, actions[s, goals[b]]]), rng.random(), side="right")), S - 1)
-            if s == goals[b]:
-                reached[b] = True
+            cumulative = np.cumsum(P[current, actions[current, g]], axis=1)
+            u = rng.random(rows.size)[:, None] * cumulative[:, -1:]
+            current = np.minimum((cumulative <= u).sum(axis=1), S - 1)
+            reached[rows] |= current == g
     return reached
 """
         },
