@@ -227,15 +227,17 @@ def _upper(failures: int, runs: int) -> float:
 def notes_table(runs: list[dict]) -> str:
     """The markdown table: each statistical test, its design and what every implementation measured."""
     measured: dict[str, dict[str, list[int]]] = {}
-    seeds = set()
+    margins: dict[str, dict] = {}
     for run in runs:
-        seeds.add(run.get("seeds"))
         for family, res in run["implementations"].items():
             for test, rec in res["tests"].items():
                 if rec["statistical"]:
                     row = measured.setdefault(test, {})
                     f, n = row.get(family, [0, 0])
                     row[family] = [f + len(rec["failures"]), n + rec["runs"]]
+                    m = rec.get("margins")
+                    if m and "error" not in m and family == "reference":
+                        margins[test] = m  # the reference's seeds (the most of them)
     families = sorted({f for row in measured.values() for f in row}, key=lambda f: (f != "reference", f))
     lines = [
         "| test | statistic and its law for a correct submission | threshold | designed FN | measured: failures / "
@@ -245,6 +247,16 @@ def notes_table(runs: list[dict]) -> str:
     total_design, total_fail, total_runs, undesigned = 0.0, 0, 0, []
     for test in sorted(measured):
         what, threshold, rate = design(test)
+        if test in margins:  # a training test: its worst criterion, in seed-to-seed standard deviations
+            name, m = min(margins[test].items(), key=lambda kv: kv[1]["margin_sd"])
+            what = "training outcome: " + ", ".join(
+                f"{k} {'>=' if v.get('sign', 1) > 0 else '<='} {v['threshold']:.3g} (worst {v['worst']:.3g})"
+                for k, v in margins[test].items()
+            )
+            threshold = f"closest: {name}, {m['margin_sd']:.1f} sd from its threshold over {m['n']} seeds"
+            tail = "0" if not np.isfinite(m["margin_sd"]) else f"{m['normal_tail']:.0e}"
+            what += f"; normal tail of the margin {tail} (an assumption, see below)"
+        what, threshold = what.replace("|", "\\|"), threshold.replace("|", "\\|")  # inside a markdown table
         row = measured[test]
         fails, n = sum(v[0] for v in row.values()), sum(v[1] for v in row.values())
         total_fail, total_runs = total_fail + fails, total_runs + n
@@ -377,6 +389,7 @@ def training_margins(test: str, tables_per_grading: list[list]) -> dict | None:
         margin = sign * (float(arr.mean()) - threshold) / sd if sd > 0 else float("inf")
         out[name] = {
             "threshold": threshold,
+            "sign": sign,
             "mean": float(arr.mean()),
             "sd": sd,
             "worst": float(arr.min() if sign > 0 else arr.max()),
