@@ -9,11 +9,10 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
 import sys
 
 import pytest
-from meta_harness import REPO
+from meta_harness import REPO, run
 
 pytestmark = pytest.mark.meta
 
@@ -22,7 +21,8 @@ def test_meta_class_rehearsal_small(tmp_path):
     out = tmp_path / "rehearsal"
     cmd = [sys.executable, os.path.join(REPO, "benchmarks", "class_rehearsal.py"), "--size", "30", "--jobs", "2"]
     cmd += ["--questions", "q2", "q6", "--out", str(out), "--keep"]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900, env=dict(os.environ, OMP_NUM_THREADS="1"))
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    proc = run(cmd, capture_output=True, text=True, timeout=900, env=env, lanes=2)  # --jobs 2: both harness lanes
     assert (out / "report.json").exists(), proc.stdout[-2000:] + proc.stderr[-3000:]
     report = json.loads((out / "report.json").read_text())
     assert report["mismatches"] == [], report["mismatches"]
