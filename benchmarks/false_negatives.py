@@ -382,6 +382,17 @@ def _same_parameters(module_text: str, function: str, ours: list[str]) -> bool:
     return False
 
 
+def _margins(tests: dict) -> dict:
+    """The learned tables of the training tests replaced by their criteria's margins (the tables are not kept)."""
+    from false_negative_design import training_margins
+
+    for name, rec in tests.items():
+        tables = rec.pop("tables", None)
+        if tables:
+            rec["margins"] = training_margins(name, tables)
+    return tests
+
+
 def measure(family: str, seeds: int, keyword: str | None, budget: float, work: Path) -> dict:
     impl, left_out = build_implementation(family, work / family, COURSE / "solutions")
     record = work / f"{family}.json"
@@ -394,13 +405,7 @@ def measure(family: str, seeds: int, keyword: str | None, budget: float, work: P
     env["PYTHONPATH"] = os.pathsep.join([str(Path(__file__).resolve().parent), env.get("PYTHONPATH", "")])
     started = time.perf_counter()
     proc = subprocess.run(cmd, cwd=COURSE, capture_output=True, text=True, env=env)
-    tests = json.loads(record.read_text()) if record.exists() else {}
-    from false_negative_design import training_margins
-
-    for name, rec in tests.items():  # the learned tables become the criteria's margins (the tables are not kept)
-        tables = rec.pop("tables", None)
-        if tables:
-            rec["margins"] = training_margins(name, tables)
+    tests = _margins(json.loads(record.read_text()) if record.exists() else {})
     return {
         "tests": tests,
         "left_out": left_out,
@@ -418,8 +423,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", help="write the measurement here (JSON)")
     parser.add_argument("--merge", nargs="+", help="measurements to combine (instead of measuring)")
     parser.add_argument("--notes", action="store_true", help="write the table into tests/GRADER_NOTES.md")
+    parser.add_argument("--records", nargs="+", help="per-implementation records of an interrupted measurement")
     args = parser.parse_args(argv)
-    if args.merge:
+    if args.records:  # <family>.json files that --fn-record wrote test by test (a run stopped before its end)
+        recorded = {Path(r).stem: {"tests": _margins(json.loads(Path(r).read_text()))} for r in args.records}
+        runs = [{"implementations": recorded}]
+        runs += [json.loads(Path(p).read_text()) for p in args.merge or []]
+        if args.out:
+            Path(args.out).write_text(json.dumps(runs[0], indent=1) + "\n")
+    elif args.merge:
         runs = [json.loads(Path(p).read_text()) for p in args.merge]
     else:
         work = Path(tempfile.mkdtemp(prefix="crl-fn-"))
