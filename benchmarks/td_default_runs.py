@@ -23,7 +23,8 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 import gridworlds  # noqa: E402
-from crl_compare import td as engine  # noqa: E402
+from crl_compare.td import compare_td  # noqa: E402
+from scaffolding.config import TDConfig  # noqa: E402
 from solutions import td as td_solution  # noqa: E402
 
 OUT = Path(__file__).resolve().parent / "results" / "td_default_runs.json"
@@ -36,8 +37,8 @@ def run(seed: int) -> dict:
     env = gridworlds.make("four_rooms")
     pi = gridworlds.uniform_policy(env.n_states, env.n_actions)
     data = gridworlds.collect_trajectories(env, pi, 30_000, 100, seed)
-    config = engine.TDConfig(seed=seed)
-    res = engine.compare_td(data, env.unwrapped.P, 0.9, pi, td_module=td_solution, config=config)
+    config = TDConfig(seed=seed)
+    res = compare_td(data, env.unwrapped.P, 0.9, pi, td_module=td_solution, config=config)
     metrics = {k: v for k, v in res["metrics"].items() if isinstance(v, (int, float, str))}
     tables = res["tables"]
     covered = (tables["p_sa"][:, :, None] * tables["goal_distribution"][None, None, :] > 0) & np.isfinite(

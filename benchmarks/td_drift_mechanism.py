@@ -49,9 +49,10 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 import gridworlds  # noqa: E402
-from crl_compare import td as engine  # noqa: E402
 from gridworlds import exact  # noqa: E402
 from gridworlds.metrics import weighted_pearson  # noqa: E402
+from scaffolding import td as given  # noqa: E402
+from scaffolding.config import TDConfig  # noqa: E402
 from solutions import td as td_solution  # noqa: E402
 
 OUT = Path(__file__).resolve().parent / "results" / "td_drift_mechanism.json"
@@ -87,8 +88,8 @@ def run(name: str, seed: int = 0, n_steps: int = N_STEPS) -> dict:
     P = env.unwrapped.P
     S, A = env.n_states, env.n_actions
     data = gridworlds.collect_trajectories(env, gridworlds.uniform_policy(S, A), N_TRAJ, LENGTH, seed)
-    tr = engine.transitions(data)
-    q, p_sa = engine.goal_distribution(data), engine.sa_distribution(data)
+    tr = given.transitions(data)
+    q, p_sa = given.goal_distribution(data), given.sa_distribution(data)
     weights = p_sa[:, :, None] * q[None, None, :]
     Q_star = exact.optimal_goal_q(P, GAMMA)
     a_star = exact.optimal_goal_policy(P, GAMMA)  # (S, G)
@@ -100,7 +101,7 @@ def run(name: str, seed: int = 0, n_steps: int = N_STEPS) -> dict:
     else:
         target = gridworlds.uniform_policy(S, A)
         truth = np.log(exact.discounted_occupancy(P, target, GAMMA)) - np.log(q)
-    config = dataclasses.replace(engine.TDConfig(), n_steps=n_steps, decay=(name == "greedy_decay"), seed=seed)
+    config = dataclasses.replace(TDConfig(), n_steps=n_steps, decay=(name == "greedy_decay"), seed=seed)
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
     n = len(tr["s"])
