@@ -4,7 +4,7 @@
     python lecture_notes/make_figures.py --only rewards  # a subset
     python lecture_notes/make_figures.py --out /tmp/fig  # somewhere else
 
-Each figure is a function ``figure_<name>(out_dir) -> Path`` built from ``crl_autograder.truth`` (the exact side:
+Each figure is a function ``figure_<name>(out_dir) -> Path`` built from ``gridworlds.exact`` (the exact side:
 occupancy, ratio, marginal, greedy actions), ``gridworlds`` (data, plotting) and the reference implementation in
 ``solutions`` (the sampling, loss, policy-iteration and critic code each figure illustrates). Seeds are
 fixed, torch runs on one thread and the PNGs carry no timestamp, so the same code gives the same files. The whole run
@@ -55,7 +55,7 @@ def _save(fig: plt.Figure, out_dir: Path, name: str) -> Path:
 
 
 def _uniform_setup(slip: float = SLIP, layout: str = LAYOUT):
-    """``(env, base env, uniform pi, M, uniform p_sa)`` with ``M`` from ``crl_autograder.truth``."""
+    """``(env, base env, uniform pi, M, uniform p_sa)`` with ``M`` from ``gridworlds.exact``."""
     env = gridworlds.make(layout, slip=slip)
     base = env.unwrapped
     exact_side = truth.ExactTruth(base.P, gridworlds.uniform_policy(base.n_states, base.n_actions), GAMMA)

@@ -1,7 +1,7 @@
 """The claims the course makes about its method, each checked against an independent truth (they were the
 ``solutions/demos.py`` demonstrations, which nothing ran). Package tests of the reference implementation: no points.
 
-Truths come from ``crl_autograder.truth`` (exact linear algebra) or are written out here (enumeration, closed forms);
+Truths come from ``gridworlds.exact`` (exact linear algebra) or are written out here (enumeration, closed forms);
 Monte Carlo checks have a tolerance from their standard error at a fixed seed. The one claim that needs a fully
 trained critic (greedy steps in representation space get around walls) is ``benchmarks/claims.py``.
 """
