@@ -203,6 +203,12 @@ DESIGNS: dict[str, Callable[[], tuple[str, str, float]]] = {
     "test_q7_next_actions_follow_a_fixed_policy": _fixed_policy,
     "test_q7_next_actions_follow_a_goal_conditioned_policy": _goal_policy,
     "test_q7_next_actions_goal_conditioned_policy": _exact("one-hot policy rows: every draw is determined"),
+    # Q3: a seeded critic's entry points checked against each other; the seed only sets the weights
+    "test_q3_critic_mlp_consistent": _exact("pairwise, forward and logit_table agree on a seeded critic"),
+    "test_q3_critic_inner_product_consistent": _exact("pairwise, forward and logit_table agree on a seeded critic"),
+    "test_q3_critic_l2_consistent": _exact("pairwise, forward and logit_table agree on a seeded critic"),
+    "test_q3_critic_takes_other_goals_and_forward_is_linear": _exact("identities of a seeded critic's logits"),
+    "test_q3_step_loss_uses_the_chosen_loss": _exact("the step loss of a seeded critic against the chosen loss"),
 }
 #: Training tests: no closed form for the law of the learned table; measured only (see the notes below the table).
 TRAINING_WORDS = ("learns", "stitching", "converges", "training_is_deterministic")
