@@ -3,7 +3,7 @@
 Truths: closed forms of the TD loss and its gradient on hand-made tables; the definition of the SR's TD step; the
 sampling law of the next action (Monte Carlo with a 5-standard-error tolerance at a fixed seed); and, for the three
 training checks, ``gridworlds.exact`` (the target policy's occupancy, the optimal goal-conditioned ``Q*``, exact reach
-probabilities). Training runs the given loops of ``crl_compare.td`` (the grader's copy) on the student's functions,
+probabilities). Training runs the given loops of ``scaffolding.td`` (the grader's copy) on the student's functions,
 with free logit tables on maps of 9 states, so each check takes about a second.
 """
 
@@ -42,7 +42,9 @@ def warm_worker(student):
 GAMMA = 0.9
 #: Training settings of the checks (a free 9 x 5 x 9 table; a larger rate than the four_rooms default).
 FAST = {"n_steps": 1000, "batch_size": 512, "lr": 0.05, "tau": 0.1, "seed": 0}
-TRAIN_TIMEOUT = 60
+#: A guard against endless loops, not a speed test: a run takes 1-2 s alone but near a minute on a machine loaded
+#: by parallel gradings.
+TRAIN_TIMEOUT = 180
 
 # A cross: a horizontal and a vertical corridor that meet at the centre cell (state 4).
 CROSS = ("#######", "###.###", "###.###", "#.....#", "###.###", "###.###", "#######")
@@ -55,9 +57,17 @@ def dataset_arg(d: gridworlds.Dataset) -> dict:
 
 def train(student, d: gridworlds.Dataset, target, shown: str, **options) -> np.ndarray:
     opts = dict(FAST, target=target, **options)
-    out = student.probe(
-        "td_train", shown=shown, timeout=TRAIN_TIMEOUT, dataset=dataset_arg(d), gamma=GAMMA, kind="td", options=opts
-    )
+    try:
+        out = student.probe(
+            "td_train", shown=shown, timeout=TRAIN_TIMEOUT, dataset=dataset_arg(d), gamma=GAMMA, kind="td", options=opts
+        )
+    except fb.Feedback as e:
+        raise fb.fail(
+            shown,
+            got=str(e),
+            hint="the loop calls your next_actions and td_loss once per step: a Python loop over the batch inside "
+            "them, or an error they raise, shows here",
+        ) from None
     S, A = d.n_states, d.n_actions
     return fb.array(out["table"], checked=shown, name="the learned logit table", shape=(S, A, S))
 
@@ -457,7 +467,7 @@ def test_q7_off_policy_evaluation_learns_the_target_policy(student):
     env, P, pi_data, d = open_problem()
     S, A = env.n_states, env.n_actions
     pi_target = directed_policy(S, A)
-    shown = "the given TD loop (crl_compare.td.train_td) with your next_actions/td_loss, target = a fixed policy"
+    shown = "the given TD loop (scaffolding.td.train_td) with your next_actions/td_loss, target = a fixed policy"
     f = train(student, d, pi_target, shown)
     q, p_sa = engine.goal_distribution(d), engine.sa_distribution(d)
     weights = p_sa[:, :, None] * q[None, None, :]
@@ -536,7 +546,7 @@ def test_q7_stitching_reaches_cross_corridor_goals(student):
 # -- Q7.4 understanding: the noise level at which the bootstrap stops contracting ------------------------------------
 def _noise_std(student, gamma: float, n_ties: int) -> float:
     shown = f"critical_noise_std({gamma}, n_ties={n_ties})"
-    got = student.call("critical_noise_std", gamma, n_ties, shown=shown)
+    got = student.call("critical_noise_std", gamma, n_ties, shown=shown, timeout=60)  # a first scipy import
     if isinstance(got, bool) or not isinstance(got, float) or not np.isfinite(got) or got <= 0:
         raise fb.fail(shown, expected="a Python float sigma > 0", got=fb.type_name(got), hint="return float(sigma)")
     return got

@@ -66,16 +66,19 @@ def test_q7_sr_by_td_converges_to_the_exact_occupancy(student):
     """The given SR loop with your sr_td_update on uniform data: close to the exact M of the data policy."""
     V = _visible_q7()
     env, P, pi, d = V.open_problem(2)
-    shown = "the given SR loop (crl_compare.td.sr_by_td) with your sr_td_update, 1000 batches of 256, lr 0.5 -> 0"
-    out = student.probe(
-        "td_train",
-        shown=shown,
-        timeout=V.TRAIN_TIMEOUT,
-        dataset=V.dataset_arg(d),
-        gamma=V.GAMMA,
-        kind="sr",
-        options={"n_steps": 1000, "batch_size": 256, "lr": 0.5, "seed": 0},
-    )
+    shown = "the given SR loop (scaffolding.td.sr_by_td) with your sr_td_update, 1000 batches of 256, lr 0.5 -> 0"
+    try:
+        out = student.probe(
+            "td_train",
+            shown=shown,
+            timeout=V.TRAIN_TIMEOUT,
+            dataset=V.dataset_arg(d),
+            gamma=V.GAMMA,
+            kind="sr",
+            options={"n_steps": 1000, "batch_size": 256, "lr": 0.5, "seed": 0},
+        )
+    except fb.Feedback as e:
+        raise fb.fail(shown, got=str(e), hint="the loop calls your sr_td_update once per batch") from None
     S, A = env.n_states, env.n_actions
     M_hat = fb.array(out["table"], checked=shown, name="the SR estimate", shape=(S, A, S))
     M = exact.discounted_occupancy(P, pi, V.GAMMA)
