@@ -11,7 +11,7 @@ Extra-credit questions (``extra_credit=True``) are graded like the others but ar
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 
 @dataclass(frozen=True)
@@ -27,6 +27,10 @@ class Question:
     #: the understanding parts among ``parts``: derivations or constructions whose answer no shipped text prints
     #: (``tests/test_registry.py`` checks the reference values on the graded inputs against every shipped text)
     understanding: tuple[str, ...] = ()
+    #: the course's truth each part may call while graded (``{"ratio_step": ("gridworlds.exact.goal_values",)}``);
+    #: every other call from a student file into ``gridworlds.exact``, ``crl_autograder`` or ``crl_compare`` is refused
+    #: (``crl_autograder/delegation.py``). Name the helper as ``gridworlds.exact.NAME`` (or its full dotted name).
+    allowed_helpers: dict[str, tuple[str, ...]] = field(default_factory=dict, hash=False)
     extra_credit: bool = False  #: graded, but outside the course total
     minutes: int = 0  #: course staff's estimate of the working time for a student who knows RL (the handout)
 
@@ -105,6 +109,7 @@ QUESTIONS: tuple[Question, ...] = (
             "two_step_mdp",
         ),
         understanding=("two_step_mdp",),
+        allowed_helpers={"ratio_step": ("gridworlds.exact.goal_values",)},
         minutes=80,
     ),
     Question(
