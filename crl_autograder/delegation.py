@@ -114,7 +114,7 @@ class Guard:
         self._arming = False
         self._settrace = sys.settrace  # the real ones, kept before any student code runs
         self._gettrace = sys.gettrace
-        self.hook = self._trace  # one bound method: the trace function installed, compared by identity
+        self.hook = self._make_trace()  # the one trace function installed, compared by identity
 
     # -- where a piece of code lives ----------------------------------------------------------------------------------
     def _file_kind(self, filename: str) -> int:
@@ -149,19 +149,26 @@ class Guard:
         return f"{module}.{code.co_qualname}"
 
     # -- the trace function -------------------------------------------------------------------------------------------
-    def _trace(self, frame: FrameType, event: str, arg: Any) -> None:
-        """The global trace function: called once per new Python frame; never traces lines (returns None)."""
-        code = frame.f_code
-        if (
-            event == "call"
-            and code.co_flags & _CO_NEWLOCALS
-            and self._kind(code) == _TRUTH
-            and not code.co_name.startswith("check_")
-        ):
-            caller = frame.f_back
-            if caller is not None and self._kind(caller.f_code) != _TRUTH:
-                self._check(frame, caller)
-        return None
+    def _make_trace(self) -> Any:
+        """The global trace function: called once per new Python frame (only ``"call"`` events reach it), it never
+        traces lines (returns None). A closure over locals: it runs for every Python call while the worker lives."""
+        kinds, file_kind, kind_of, check = self._kinds, self._file_kind, self._kind, self._check
+        truth, mixed = _TRUTH, _MIXED
+
+        def trace(frame: FrameType, event: str, arg: Any) -> None:
+            code = frame.f_code
+            kind = kinds.get(code.co_filename)
+            if kind is None:
+                kind = file_kind(code.co_filename)
+            if kind != truth and (kind != mixed or kind_of(code) != truth):
+                return None
+            if code.co_flags & _CO_NEWLOCALS and not code.co_name.startswith("check_"):
+                caller = frame.f_back
+                if caller is not None and kind_of(caller.f_code) != truth:
+                    check(frame, caller)
+            return None
+
+        return trace
 
     def _check(self, frame: FrameType, caller: FrameType) -> None:
         """Refuse the call if the first non-library frame from ``caller`` up is the student's."""

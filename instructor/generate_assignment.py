@@ -31,8 +31,10 @@ Usage::
     python -m instructor.generate_assignment --hints full --out /tmp/full   # another level, elsewhere
     python -m instructor.generate_assignment --check          # exit 1 with a diff summary if assignment/ is stale
 
-``assignment/README.md`` (the handout) is written by hand, except its points table (between two HTML comments),
-which the generator writes from the registry and ``--check`` compares with it.
+``assignment/README.md`` (the handout) is written by hand, except two generated blocks between HTML comments: the
+points table (from the registry) and the paragraph saying what the TODOs hold at the hint level (``hint_paragraph``;
+the committed handout has the ``guided`` one, ``crl-release --hints LEVEL`` writes that level's). ``--check``
+compares both with a fresh generation.
 """
 
 from __future__ import annotations
@@ -285,7 +287,7 @@ def points_table() -> str:
     rows = ["| question | points | file you edit | what you implement | time |", "| --- | ---: | --- | --- | ---: |"]
     for q in registry.QUESTIONS:
         points = f"{q.points} extra credit" if q.extra_credit else str(q.points)
-        parts = ", ".join(f"`{part}`" for part in q.parts)
+        parts = ", ".join(f"`{part}`" + (" (*understanding*)" if part in q.understanding else "") for part in q.parts)
         minutes = q.minutes
         time = (
             f"{minutes // 60} h {minutes % 60:02d}"
@@ -305,13 +307,43 @@ def points_table() -> str:
     return "\n".join(rows)
 
 
-def handout(text: str) -> str:
-    """The handout ``text`` with its points table replaced by a fresh one (between the two table markers)."""
-    if TABLE_BEGIN not in text or TABLE_END not in text:
-        raise MarkerError(f"assignment/README.md needs the points-table markers {TABLE_BEGIN!r} and {TABLE_END!r}")
-    head, rest = text.split(TABLE_BEGIN, 1)
-    _, tail = rest.split(TABLE_END, 1)
-    return f"{head}{TABLE_BEGIN}\n{points_table()}\n{TABLE_END}{tail}"
+#: The handout's paragraph on what a TODO holds sits between these markers (``hint_paragraph``).
+LEVEL_BEGIN = "<!-- hint level: written by the assignment generator for the release's hint level; do not edit -->"
+LEVEL_END = "<!-- end of the hint level -->"
+_CONTRACT = (
+    "The TODO comment states the **contract**: what the result must satisfy (shapes, dtypes, edge cases, the law it "
+    "must follow, the cost)."
+)
+HINT_PARAGRAPHS = {
+    "contract": f"{_CONTRACT} It gives no guide and no code: which equation to use, what to compute and in which "
+    "order is yours to work out from the notes and the docstrings.",
+    "guided": f"{_CONTRACT} It also gives a **guide** (what to compute, which equation, which pitfall), but no code: "
+    "the unit of work is yours to design.",
+    "full": f"{_CONTRACT} It also gives a **guide** (what to compute, which equation, which pitfall) and a **hint** "
+    "that may show code.",
+}
+
+
+def hint_paragraph(level: str = DEFAULT_LEVEL) -> str:
+    """The handout's sentences on what a TODO holds at hint level ``level``, wrapped to the handout's width."""
+    if level not in LEVELS:
+        raise ValueError(f"hint level must be one of {LEVELS}, got {level!r}")
+    return "\n".join(textwrap.wrap(HINT_PARAGRAPHS[level], WIDTH - 4, break_on_hyphens=False))
+
+
+def _replace_between(text: str, begin: str, end: str, content: str) -> str:
+    if begin not in text or end not in text:
+        raise MarkerError(f"assignment/README.md needs the markers {begin!r} and {end!r}")
+    head, rest = text.split(begin, 1)
+    _, tail = rest.split(end, 1)
+    return f"{head}{begin}\n{content}\n{end}{tail}"
+
+
+def handout(text: str, level: str = DEFAULT_LEVEL) -> str:
+    """The handout ``text`` with its generated blocks written fresh: the points table and the paragraph on what the
+    TODOs hold at hint level ``level``."""
+    text = _replace_between(text, TABLE_BEGIN, TABLE_END, points_table())
+    return _replace_between(text, LEVEL_BEGIN, LEVEL_END, hint_paragraph(level))
 
 
 def check(files: dict[str, str]) -> list[str]:
@@ -346,7 +378,7 @@ def check(files: dict[str, str]) -> list[str]:
             problems.append(f"assignment/{name} (the handout, written by hand) is missing")
     readme = TARGET / "README.md"
     if readme.exists() and handout(readme.read_text()) != readme.read_text():
-        problems.append("assignment/README.md: its points table differs from the registry (regenerate)")
+        problems.append("assignment/README.md: its points table or hint-level paragraph is stale (regenerate)")
     return problems
 
 

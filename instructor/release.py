@@ -12,6 +12,9 @@ Writes
   ``requirements.txt`` into ``/autograder/venv``), ``run_autograder`` (grades ``$AUTOGRADER_ROOT/submission``,
   default root ``/autograder``, into ``$AUTOGRADER_ROOT/results/results.json``), ``gridworlds/``, ``scaffolding/``,
   ``pyproject.toml`` and every graded test, hidden ones included. It holds no ``solutions/`` either.
+- ``DIR/staff/``: the written report's rubric (``report_rubric.md``, one entry per item) and the reference figures,
+  for the course's Gradescope assignment of the written part. The student release has the template (``REPORT.md``)
+  and the script that makes the figures from the student's own code (``report/figures.py``), never the rubric.
 
 The release is checked before it is written: no file may contain a solution marker, no path may be a solution or
 a hidden test, and the student release may not name what it does not ship (``check_names``).
@@ -29,10 +32,12 @@ import sys
 import zipfile
 from pathlib import Path
 
+from crl_autograder import manifest
 from crl_autograder.submission import course_root, package_dir
 
-#: Packages of the course; everything else (tests, notes, top-level files) is found under ``course_root()``.
-PACKAGES = ("assignment", "crl_autograder", "crl_compare", "gridworlds", "instructor", "scaffolding", "solutions")
+#: Packages of the course (``crl_autograder.manifest`` says which tree ships each); everything else (tests, notes,
+#: top-level files) is found under ``course_root()``.
+PACKAGES = tuple(manifest.PACKAGES)
 
 
 def _src(name: str) -> Path:
@@ -101,6 +106,7 @@ def _copy(src: Path, dst: Path) -> None:
 def _copy_grader(dst: Path, hidden: bool) -> None:
     tests = _src("tests")
     _copy(tests / "conftest.py", dst / "tests" / "conftest.py")
+    _copy(tests / "problems.py", dst / "tests" / "problems.py")
     _copy(_src("crl_autograder"), dst / "crl_autograder")
     ignore = shutil.ignore_patterns("__pycache__", "*.pyc", *(() if hidden else ("hidden",)))
     shutil.copytree(tests / "questions", dst / "tests" / "questions", ignore=ignore)
@@ -114,6 +120,8 @@ def check_tree(root: Path, *, allow_hidden: bool) -> None:
             raise SystemExit(f"crl-release: {rel} would ship the solution")
         if not allow_hidden and "hidden" in rel.parts:
             raise SystemExit(f"crl-release: {rel} is a hidden test")
+        if "RUBRIC" in path.name.upper() or rel.as_posix().startswith(REPORT_REFERENCE):
+            raise SystemExit(f"crl-release: {rel} is the report's rubric or reference figures (staff only)")
         if path.is_file() and path.suffix in (".py", ".md", ".txt", ".toml"):
             text = path.read_text(errors="replace")
             if any(m in text for m in SOLUTION_MARKERS) and rel.parts[:1] != ("crl_autograder",):
@@ -169,6 +177,7 @@ The course notes are in [lecture_notes/](lecture_notes/README.md).
 | `gridworlds/` | the gridworlds and their exact answers (occupancy, optimal values) |
 | `lecture_notes/` | the notes: derivations, errata of the lecture, exercises |
 | `tests/questions/` | the visible graded tests |
+| `REPORT.md`, `report/figures.py` | the written report: its template and the script that makes its figures |
 | `crl_autograder/` | the grader (runs your code in a separate process) |
 """
 
@@ -181,10 +190,13 @@ crl-compare --impl assignment --out compare --html
 ```
 
 It writes `compare/metrics.json`, `compare/comparison.png`, `compare/tables.npz` and `compare/explorer.html` (open it
-in a browser: click a cell, pick an action and a goal). The default run trains on a million transitions and takes 1-5
-minutes on a laptop; `--n-trajectories 3000 --n-steps 500` gives a rough answer in well under a minute.
+in a browser: click a cell, pick an action and a goal). The default run trains on 3 million transitions (30,000
+trajectories of 100 steps): measured, it needs about 2 minutes of one CPU core (112 s of CPU time; 21 minutes of wall
+time on two cores shared with other jobs, at a load average of 20). `--n-trajectories 3000 --n-steps 500` gives a
+rough answer in 33 s of CPU time (5 minutes on that shared machine). Both use one torch thread; no GPU is needed.
+The figures of the written report come from a default and a quick run (see `REPORT.md`).
 `crl-compare --help` lists the settings (the training settings are the fields of
-`scaffolding.training.TrainingConfig`). Once Q7 works, `crl-compare --impl assignment --method td` does the same for
+`scaffolding.config.TrainingConfig`). Once Q7 works, `crl-compare --impl assignment --method td` does the same for
 your TD critic.
 
 """
@@ -211,9 +223,7 @@ def student_pyproject(with_compare: bool) -> str:
 
     project = tomllib.loads((_src("pyproject.toml")).read_text())["project"]
     deps = "\n".join(f'    "{d}",' for d in project["dependencies"])
-    packages = ["gridworlds*", "assignment*", "scaffolding*", "crl_autograder*"] + (
-        ["crl_compare*"] if with_compare else []
-    )
+    packages = [f"{name}*" for name in manifest.packages("student") if name != "crl_compare" or with_compare]
     scripts = '\n[project.scripts]\ncrl-compare = "crl_compare.cli:main"\n' if with_compare else ""
     return f"""[build-system]
 requires = ["setuptools>=64"]
@@ -256,8 +266,36 @@ def _write_assignment(dst: Path, hints: str) -> None:
     for name, content in generate_assignment.generate(hints).items():
         (target / name).write_text(content)
     handout = _src("assignment") / "README.md"
-    if handout.exists():
-        shutil.copyfile(handout, target / "README.md")
+    if handout.exists():  # with the paragraph on what the TODOs hold at this hint level
+        (target / "README.md").write_text(generate_assignment.handout(handout.read_text(), hints))
+
+
+#: The written part (``report/``): the student's template and figure script, and the staff's rubric and figures.
+REPORT_TEMPLATE, REPORT_SCRIPT = "report/TEMPLATE.md", "report/figures.py"
+REPORT_RUBRIC, REPORT_REFERENCE = "report/RUBRIC.md", "report/reference"
+
+
+def _write_report_template(dst: Path) -> None:
+    """``REPORT.md`` (the template: which figure goes where, the questions) and ``report/figures.py``."""
+    if _src(REPORT_TEMPLATE).exists():
+        shutil.copyfile(_src(REPORT_TEMPLATE), dst / "REPORT.md")
+        _copy(_src(REPORT_SCRIPT), dst / REPORT_SCRIPT)
+
+
+def write_staff(out: Path) -> Path | None:
+    """``DIR/staff/``: the report's rubric (one entry per item, for Gradescope's rubric) and the reference figures
+    (``report/reference``, made by ``report/figures.py --impl solutions`` and ``crl-compare``). Never in the student
+    release (``check_tree`` refuses them there) nor in the autograder bundle."""
+    if not _src(REPORT_RUBRIC).exists():
+        return None
+    staff = out / "staff"
+    if staff.exists():
+        shutil.rmtree(staff)
+    staff.mkdir(parents=True)
+    shutil.copyfile(_src(REPORT_RUBRIC), staff / "report_rubric.md")
+    if _src(REPORT_REFERENCE).exists():
+        _copy(_src(REPORT_REFERENCE), staff / "reference_figures")
+    return staff
 
 
 def check_names(root: Path) -> list[str]:
@@ -296,8 +334,9 @@ def write_student_release(out: Path, hints: str = "guided", strict: bool = False
     dst.mkdir(parents=True)
     _write_assignment(dst, hints)
     with_compare = (_src("crl_compare") / "cli.py").exists()
-    for name in ("gridworlds", "scaffolding") + (("crl_compare",) if with_compare else ()):
-        _copy(_src(name), dst / name)
+    for name in manifest.packages("student"):  # assignment is generated above, crl_autograder copied below
+        if name not in ("assignment", "crl_autograder") and (name != "crl_compare" or with_compare):
+            _copy(_src(name), dst / name)
     if (_src("lecture_notes")).exists():
         # The notes' text and figures; their scripts import the solution and stay behind.
         shutil.copytree(
@@ -311,6 +350,7 @@ def write_student_release(out: Path, hints: str = "guided", strict: bool = False
     (dst / ".gitignore").write_text(GITIGNORE)
     if (_src("CONVENTIONS.md")).exists():  # the notes and the handout link to the conventions
         shutil.copyfile(_src("CONVENTIONS.md"), dst / "CONVENTIONS.md")
+    _write_report_template(dst)
     check_tree(dst, allow_hidden=False)
     problems = check_names(dst) + check_links(dst)
     for problem in problems:
@@ -336,8 +376,8 @@ def write_bundle(out: Path) -> Path:
     if stage.exists():
         shutil.rmtree(stage)
     stage.mkdir(parents=True)
-    for package in ("gridworlds", "scaffolding", "crl_compare"):  # crl_compare: the Q7 engine the grader runs
-        if (_src(package)).exists():
+    for package in manifest.packages("grader"):  # crl_autograder comes with _copy_grader below
+        if package != "crl_autograder" and (_src(package)).exists():
             _copy(_src(package), stage / package)
     _copy(_src("pyproject.toml"), stage / "pyproject.toml")
     _copy_grader(stage, hidden=True)
@@ -374,8 +414,11 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     student = write_student_release(out, args.hints, args.strict)
     bundle = write_bundle(out)
+    staff = write_staff(out)
     print(f"student release: {student}")
     print(f"Gradescope bundle: {bundle} ({os.path.getsize(bundle) // 1024} kB)")
+    if staff is not None:
+        print(f"staff only (the report's rubric and reference figures, for Gradescope's written part): {staff}")
     print("try it locally: unzip it into ROOT/source, put a submission in ROOT/submission, then")
     print(f"  AUTOGRADER_ROOT=ROOT AUTOGRADER_PYTHON={sys.executable} ROOT/source/run_autograder")
     return 0

@@ -66,3 +66,36 @@ def test_registry_is_well_formed():
     assert len({q.module for q in QUESTIONS}) == len(QUESTIONS), "two questions grade the same module"
     assert all(q.parts and q.points > 0 for q in QUESTIONS)
     assert COURSE_POINTS == 100
+
+
+@pytest.mark.parametrize("level", ["contract", "guided", "full"])
+def test_the_handout_promises_what_the_hint_level_gives(level):
+    """At the contract level the TODOs hold no guide, so the handout the release writes must not promise one."""
+    from instructor import generate_assignment
+
+    handout = generate_assignment.handout((ROOT / "assignment/README.md").read_text(), level)
+    promises_guide = "**guide**" in handout
+    paragraph = generate_assignment.hint_paragraph(level)
+    assert promises_guide == (level != "contract"), f"at the {level} level the handout says: {paragraph}"
+    stubs = generate_assignment.generate(level)
+    has_guide = any("# Guide:" in text for text in stubs.values())
+    assert has_guide == promises_guide, f"the {level} stubs {'have' if has_guide else 'lack'} guides"
+
+
+def test_the_handout_names_every_question_in_its_ranges():
+    """A range "q1 ... q6" went stale when Q7 arrived: every such range must end at the registry's last question."""
+    last = QUESTIONS[-1].id
+    for document in ("assignment/README.md", "README.md"):
+        for match in re.finditer(r"\bq1 \.\.\. (q\d+)", (ROOT / document).read_text()):
+            assert match.group(1) == last, f"{document} says 'q1 ... {match.group(1)}'; the registry ends at {last}"
+
+
+def test_the_release_readme_states_the_default_data_size():
+    from crl_compare.cli import CompareSettings
+    from instructor import release
+
+    settings = CompareSettings()
+    transitions = settings.n_trajectories * settings.length
+    words = {1_000_000: "a million", 3_000_000: "3 million"}.get(transitions, f"{transitions:,}")
+    assert words in release.COMPARE_SECTION, f"the default run has {transitions:,} transitions ({words!r})"
+    assert "a million" not in release.COMPARE_SECTION or transitions == 1_000_000
