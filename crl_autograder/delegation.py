@@ -12,7 +12,8 @@ grader need them too), so a graded part could be "solved" by calling them. The w
   by given code (``scaffolding``, the rest of ``gridworlds``) or by the grader's probes is allowed, even while a
   student function is further up the stack: given code calling the truth is given code.
 
-Exempt are input validators (``check_*``: they return their checked input and compute no answer), module and class
+Exempt are the worker's runtime (``RUNTIME_FILES``: the capture of the student's prints and warnings), input
+validators (``check_*``: they return their checked input and compute no answer), module and class
 bodies (a fresh import of a truth module defines functions; calling them is what counts) and the helpers the
 registry allows for the part (``Question.allowed_helpers``, e.g. ``ratio_step`` may call
 ``gridworlds.exact.goal_values``).
@@ -47,6 +48,9 @@ PHRASE = "a graded part must compute this itself"
 TRUTH_WRAPPERS = {
     "scaffolding/loops.py": ("evaluate_policy_exact", "exact_reaching_probability"),
 }
+
+#: Files of ``crl_autograder`` that are the worker's runtime, not the truth (output capture, the guard itself).
+RUNTIME_FILES = ("worker.py", "delegation.py")
 
 _CO_NEWLOCALS = 0x0002  # set on functions, lambdas and comprehensions; not on module or class bodies
 _LIBRARY, _STUDENT, _GIVEN, _TRUTH, _MIXED = range(5)
@@ -102,6 +106,11 @@ class Guard:
         truth = [os.path.join(dirs["gridworlds"], "exact.py"), os.path.join(dirs["gridworlds"], "exact")]
         self.truth_paths = tuple(truth + [dirs[name] for name in ("crl_autograder", "crl_compare") if name in dirs])
         self.given_paths = tuple(dirs[name] for name in ("gridworlds", "scaffolding") if name in dirs)
+        # The worker's own runtime (its stdout/stderr capture, which every print and warning of the student's calls,
+        # and this guard) computes no answer: it counts as library code, so printing or warning is never refused.
+        self.runtime_paths = tuple(
+            os.path.join(dirs["crl_autograder"], name) for name in RUNTIME_FILES if "crl_autograder" in dirs
+        )
         self.mixed = {
             os.path.join(dirs[rel.split("/")[0]], *rel.split("/")[1:]): frozenset(names)
             for rel, names in TRUTH_WRAPPERS.items()
@@ -126,6 +135,8 @@ class Guard:
                 self._mixed_names[filename] = self.mixed[path]
             elif path.startswith(self.student_dir):
                 kind = _STUDENT
+            elif path in self.runtime_paths:
+                kind = _LIBRARY
             elif any(path == p or path.startswith(p + os.sep) for p in self.truth_paths):
                 kind = _TRUTH
             elif any(path.startswith(p + os.sep) for p in self.given_paths):

@@ -128,6 +128,19 @@ def given_code_and_validators(P, actions, gamma):
     return float(data.states.sum() + table.sum())
 
 
+def prints_and_warns(P, actions, gamma):
+    """A correct part that prints and triggers a numpy warning: the worker's capture of both is not the truth."""
+    import sys
+    import warnings
+
+    print("debugging output", gamma)
+    print("to stderr", file=sys.stderr)
+    with np.errstate(divide="warn"):
+        np.log(np.zeros(1))
+    warnings.warn("a student's own warning")
+    return float(gamma)
+
+
 class Holder:
     def method(self, P, actions, gamma):
         return exact.goal_values(P, actions, gamma)
@@ -181,11 +194,13 @@ def test_calls_into_the_truth_are_refused(policy_submission, func):
     assert "policy.py" in info["traceback"], info  # where, in the student's own file
 
 
-@pytest.mark.parametrize("func", ["ratio_step", "given_code_and_validators"])
+@pytest.mark.parametrize("func", ["ratio_step", "given_code_and_validators", "prints_and_warns"])
 def test_given_code_validators_and_allowed_helpers_still_work(policy_submission, func):
     P, actions, gamma = _mdp()
     value = policy_submission.run("policy", "call", func=func, args=[P, actions, gamma])
-    if func != "given_code_and_validators":  # V[s, g] of "move to g": (1 - gamma) at g already ... by hand:
+    if func == "prints_and_warns":
+        assert value == gamma
+    elif func != "given_code_and_validators":  # V[s, g] of "move to g": (1 - gamma) at g already ... by hand:
         # from s, action g reaches g at t = 1 and stays: V = (1 - gamma) sum_t gamma^t = 1 on every entry.
         np.testing.assert_allclose(value, np.ones((2, 2)))
 
