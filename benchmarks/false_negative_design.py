@@ -242,8 +242,9 @@ def notes_table(runs: list[dict]) -> str:
                     f, n = row.get(family, [0, 0])
                     row[family] = [f + len(rec["failures"]), n + rec["runs"]]
                     m = rec.get("margins")
-                    if m and "error" not in m and family == "reference":
-                        margins[test] = m  # the reference's seeds (the most of them)
+                    n_seeds = min((v["n"] for v in m.values()), default=0) if m and "error" not in m else 0
+                    if family == "reference" and n_seeds > margins.get(test, {}).get("_n", 0):
+                        margins[test] = dict(m, _n=n_seeds)  # the reference run with the most seeds
     families = sorted({f for row in measured.values() for f in row}, key=lambda f: (f != "reference", f))
     lines = [
         "| test | statistic and its law for a correct submission | threshold | designed FN | measured: failures / "
@@ -254,10 +255,11 @@ def notes_table(runs: list[dict]) -> str:
     for test in sorted(measured):
         what, threshold, rate = design(test)
         if test in margins:  # a training test: its worst criterion, in seed-to-seed standard deviations
-            name, m = min(margins[test].items(), key=lambda kv: kv[1]["margin_sd"])
+            criteria = {k: v for k, v in margins[test].items() if k != "_n"}
+            name, m = min(criteria.items(), key=lambda kv: kv[1]["margin_sd"])
             what = "training outcome: " + ", ".join(
                 f"{k} {'>=' if v.get('sign', 1) > 0 else '<='} {v['threshold']:.3g} (worst {v['worst']:.3g})"
-                for k, v in margins[test].items()
+                for k, v in criteria.items()
             )
             threshold = f"closest: {name}, {m['margin_sd']:.1f} sd from its threshold over {m['n']} seeds"
             tail = "0" if not np.isfinite(m["margin_sd"]) else f"{m['normal_tail']:.0e}"

@@ -82,6 +82,7 @@ def pytest_addoption(parser: pytest.Parser) -> None:
     parser.addoption("--fn-seeds", type=int, default=0, help="gradings simulated per statistical test")
     parser.addoption("--fn-record", default=None, help="write the per-test outcomes here (JSON)")
     parser.addoption("--fn-budget", type=float, default=1e9, help="stop a test's seeds after this many seconds")
+    parser.addoption("--fn-start", type=int, default=0, help="first shift k (another run's seeds: other k)")
 
 
 _RECORD: dict[str, dict] = {}
@@ -117,7 +118,8 @@ def pytest_pyfunc_call(pyfuncitem: pytest.Function) -> bool | None:
     args = {name: pyfuncitem.funcargs[name] for name in pyfuncitem._fixtureinfo.argnames}
     failures, messages, started, runs, statistical = [], {}, time.perf_counter(), 0, False
     tables = []
-    for k in range(n):
+    first = config.getoption("--fn-start")
+    for k in range(first, first + n):
         _OFFSET[0], _SEEN[0] = k, False
         _TABLES.clear()
         try:
@@ -393,11 +395,12 @@ def _margins(tests: dict) -> dict:
     return tests
 
 
-def measure(family: str, seeds: int, keyword: str | None, budget: float, work: Path) -> dict:
+def measure(family: str, seeds: int, keyword: str | None, budget: float, work: Path, start: int = 0) -> dict:
     impl, left_out = build_implementation(family, work / family, COURSE / "solutions")
     record = work / f"{family}.json"
     cmd = [sys.executable, "-B", "-m", "pytest", "tests/questions", f"--impl={impl}", "-q", "-p", "no:cacheprovider"]
     cmd += ["-p", "false_negatives", f"--fn-seeds={seeds}", f"--fn-record={record}", f"--fn-budget={budget}"]
+    cmd += [f"--fn-start={start}"]
     # Timeouts are the machine's, not the draws': on a loaded machine a worker's torch import alone neared 20 s.
     cmd += [f"--grader-timeout-scale={TIMEOUT_SCALE}"]
     cmd += ["-k", keyword] if keyword else []
@@ -420,6 +423,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--impls", nargs="+", default=list(IMPLEMENTATIONS), choices=IMPLEMENTATIONS)
     parser.add_argument("-k", dest="keyword", help="pytest -k expression: only these graded tests")
     parser.add_argument("--budget", type=float, default=1e9, help="seconds per test and implementation at most")
+    parser.add_argument("--start", type=int, default=0, help="first seed shift (to add gradings to an earlier run)")
     parser.add_argument("--out", help="write the measurement here (JSON)")
     parser.add_argument("--merge", nargs="+", help="measurements to combine (instead of measuring)")
     parser.add_argument("--notes", action="store_true", help="write the table into tests/GRADER_NOTES.md")
@@ -439,7 +443,10 @@ def main(argv: list[str] | None = None) -> int:
             "seeds": args.seeds,
             "keyword": args.keyword,
             "load_average": os.getloadavg()[0],
-            "implementations": {f: measure(f, args.seeds, args.keyword, args.budget, work) for f in args.impls},
+            "start": args.start,
+            "implementations": {
+                f: measure(f, args.seeds, args.keyword, args.budget, work, args.start) for f in args.impls
+            },
         }
         result["load_average_after"] = os.getloadavg()[0]
         shutil.rmtree(work, ignore_errors=True)
