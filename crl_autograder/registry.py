@@ -118,9 +118,16 @@ QUESTIONS: tuple[Question, ...] = (
         "l2",
         15,
         "pairwise L2 logits, planning in representation space, waypoints",
-        ("l2_logits", "greedy_action_in_representation", "l2_as_inner_product", "interpolate", "nearest_states"),
-        understanding=("l2_as_inner_product",),
-        minutes=40,
+        (
+            "l2_logits",
+            "greedy_action_in_representation",
+            "l2_as_inner_product",
+            "l2_embedding",
+            "interpolate",
+            "nearest_states",
+        ),
+        understanding=("l2_embedding",),
+        minutes=55,
     ),
     Question(
         "q6",
@@ -128,9 +135,9 @@ QUESTIONS: tuple[Question, ...] = (
         "rewards",
         15,
         "Q functions for reward-labelled states, goal sets, good and bad outcomes",
-        ("goal_set_rewards", "outcome_rewards", "q_from_samples", "q_standard_error"),
-        understanding=("q_standard_error",),
-        minutes=35,
+        ("goal_set_rewards", "outcome_rewards", "q_from_samples", "q_standard_error", "self_normalised_standard_error"),
+        understanding=("self_normalised_standard_error",),
+        minutes=50,
     ),
     Question(
         "q7",
@@ -141,7 +148,7 @@ QUESTIONS: tuple[Question, ...] = (
         ("next_actions", "td_loss", "sr_td_update", "critical_noise_std"),
         understanding=("critical_noise_std",),
         extra_credit=True,
-        minutes=60,
+        minutes=75,
     ),
 )
 
