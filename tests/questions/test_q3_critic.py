@@ -332,6 +332,9 @@ TRAIN_TARGETS = {
     "l2": dict(kwargs=dict(n_steps=500, batch_size=128, lr=1e-2, hidden=64), corr=0.90, offset=0.5, excess=0.06),
 }
 GAMMA = 0.7
+#: Seconds a training run may take: a guard against endless loops, not a speed test (a run takes a few seconds alone,
+#: near a minute under parallel gradings on the 2-core CI machine).
+TRAIN_TIMEOUT = 180
 
 
 def train_problem():
@@ -351,14 +354,22 @@ def train(student, parametrisation: str, seed: int = 0, loss: str = "binary_nce"
     kwargs = dict(gamma=GAMMA, parametrisation=parametrisation, loss=loss, seed=seed, progress=False, **kw)
     args = ", ".join(f"{k}={v!r}" for k, v in kwargs.items())
     shown = f"the given training loop (train_critic) with your critic module: {args}, sampler=<exact futures>"
-    out = student.probe(
-        "train",
-        shown=shown,
-        timeout=60,
-        dataset=dataset(ds),
-        kwargs=kwargs,
-        sampler=exact_sampler(P, pi, GAMMA, seed=1),
-    )
+    try:
+        out = student.probe(
+            "train",
+            shown=shown,
+            timeout=TRAIN_TIMEOUT,
+            dataset=dataset(ds),
+            kwargs=kwargs,
+            sampler=exact_sampler(P, pi, GAMMA, seed=1),
+        )
+    except fb.Feedback as failure:  # a timeout or an error inside the loop: say what was checked
+        raise fb.fail(
+            f"that {shown} runs",
+            got=str(failure),
+            hint="the loop calls your Critic and contrastive_step_loss; look at the error above (a timeout means "
+            "far more work per step than one (B, B) logit matrix)",
+        ) from None
     piece = out["table"]
     if not piece.get("ok"):
         err = piece.get("error", {})
