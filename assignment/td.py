@@ -37,6 +37,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from scipy import integrate, optimize, special
 from torch.nn import functional as F
 
 from scaffolding.td import check_batch, check_target

@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from scipy import integrate, optimize, special
 from torch.nn import functional as F
 
 from scaffolding.td import check_batch, check_target
@@ -238,13 +239,11 @@ def critical_noise_std(gamma: float, n_ties: int = 1) -> float:
     # guided: gamma * kappa(sigma) = 1 for sigma with a bracketing root finder. Where is gamma * kappa below 1, and
     # guided: what value of sigma is surely large enough (compare Y with a single normal)?
     # full: Y has CDF Phi(y)^k and density k phi(y) Phi(y)^(k-1); kappa(s) = the integral of exp(s y) times that
-    # full: density (np.trapz on a fine grid over [-40, 40], in logs with scipy.special.log_ndtr);
+    # full: density (scipy.integrate.trapezoid on a fine grid over [-40, 40], in logs with scipy.special.log_ndtr);
     # full: sigma = scipy.optimize.brentq(lambda s: log(gamma) + log(kappa(s)), 0, sqrt(2 log(1 / gamma))).
     single = float(np.sqrt(2.0 * np.log(1.0 / gamma)))  # kappa = exp(sigma^2 / 2) for one action
     if n_ties == 1:
         return single
-    from scipy import optimize, special
-
     # The density of the largest of n_ties standard normals, in logs on a grid; the integrand is smooth and decays
     # like a Gaussian, so the trapezoidal rule with step 0.005 is exact to rounding.
     y = np.linspace(-40.0, 40.0, 16001)
@@ -253,7 +252,7 @@ def critical_noise_std(gamma: float, n_ties: int = 1) -> float:
     def log_kappa(sigma: float) -> float:
         exponent = sigma * y + log_density
         top = exponent.max()
-        return float(top + np.log(np.trapezoid(np.exp(exponent - top), y)))
+        return float(top + np.log(integrate.trapezoid(np.exp(exponent - top), y)))
 
     # gamma * kappa(0) = gamma < 1; the largest of n_ties normals is at least the first one, so kappa(sigma) is at
     # least exp(sigma^2 / 2) and the single-action sigma is already past the root.

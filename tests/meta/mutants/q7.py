@@ -128,7 +128,7 @@ def sr_td_update(M, states, actions, next_states, next_acts, gamma, lr):
             (
                 "critical_noise_std",
                 "    return float(optimize.brentq(",
-                "    mean_max = np.trapezoid(y * np.exp(log_density), y)\n"
+                "    mean_max = integrate.trapezoid(y * np.exp(log_density), y)\n"
                 "    return float((1 - gamma) / (gamma * mean_max))\n"
                 "    return float(optimize.brentq(",
             ),
