@@ -231,13 +231,21 @@ def _header(question: str) -> str:
     )
 
 
-def _check_parts(module: str, blocks: list[Block], parts: tuple[str, ...], filename: str) -> None:
+def _check_parts(q: registry.Question, blocks: list[Block], filename: str) -> None:
+    """The blocks are exactly the registry's parts, and an understanding part carries no ``# full:`` hint: its
+    answer is what the student must derive, so no hint level may print it (the full level shows its guide)."""
     names = [block.name for block in blocks]
-    if sorted(names) != sorted(parts):
+    if sorted(names) != sorted(q.parts):
         raise MarkerError(
-            f"{filename}: the solution blocks are {names}, but crl_autograder.registry lists the parts {list(parts)} "
-            f"for module {module!r}; make them agree"
+            f"{filename}: the solution blocks are {names}, but crl_autograder.registry lists the parts "
+            f"{list(q.parts)} for module {q.module!r}; make them agree"
         )
+    for block in blocks:
+        if block.name in q.understanding and any(block.hints["full"]):
+            raise MarkerError(
+                f"{filename}:{block.begin + 1}: {block.name} is an understanding part (crl_autograder.registry); "
+                "it may not carry a '# full:' hint, which would print its answer at --hints full"
+            )
 
 
 def generate(level: str = DEFAULT_LEVEL) -> dict[str, str]:
@@ -247,7 +255,7 @@ def generate(level: str = DEFAULT_LEVEL) -> dict[str, str]:
         path = SOURCE / q.filename
         filename = str(path.relative_to(ROOT))
         source = path.read_text()
-        _check_parts(q.module, find_blocks(source.splitlines(), filename), q.parts, filename)
+        _check_parts(q, find_blocks(source.splitlines(), filename), filename)
         text = strip_solutions(source, q.number, filename, level)
         if "BEGIN SOLUTION" in text or HINT.search(text):
             raise MarkerError(f"{path}: marker text left in the student version")

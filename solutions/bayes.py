@@ -150,9 +150,6 @@ def sampled_negatives_optimum(
     # guided: (weight of the negatives) softplus(f), and set its derivative to zero. The positives' weight is as in
     # guided: Eq. 9; for the negatives, count how many a row gets and with which weight, and ask what law the future
     # guided: x_J of one negative of a row with (s, a) follows. Is it always the marginal m?
-    # full: per (s, a, g) the expected loss is p_sa (M softplus(-f) + lambda k q softplus(f)), where q[s, a, g] is the
-    # full: probability that one negative's future is g given the row's (s, a): condition on whether J is the row's
-    # full: own index. Then solve for f as for Eq. 10, in logs (-inf where M = 0; no log of 0 elsewhere).
     m = future_marginal(M, p_sa)[None, None, :]
     negatives = M / batch_size + (1.0 - 1.0 / batch_size) * m  # law of x_J given the row's (s, a): own index or not
     logits = np.full(M.shape, -np.inf)

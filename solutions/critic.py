@@ -247,8 +247,6 @@ def infonce_log_ratio(logits: np.ndarray, m: np.ndarray, q: np.ndarray) -> np.nd
     # guided: redo the posterior argument of notes 2.5 with the negatives drawn from q: which table must the softmax
     # guided: of a row match, and up to what? Then find the average that pins the free part down (the notes use one
     # guided: for q = m), and turn what the loss identifies into the ratio to m.
-    # full: the softmax identifies log(M / q) up to c(s, a); normalise under q, as infonce_offset normalises under m
-    # full: (a stable logsumexp over the goals with m > 0), then add log q - log m on those goals.
     future = m > 0  # q > 0 there too; the goals with m = 0 carry M = 0 in every sampled row, so they add nothing
     shifted = logits[:, :, future] + np.log(q[future])[None, None, :]  # log(q M / q) + c = log M + c
     top = shifted.max(axis=2, keepdims=True)

@@ -133,9 +133,6 @@ def l2_embedding(F: Any) -> tuple[np.ndarray, np.ndarray, float]:
     # guided: factorisation of F at its rank can supply the cross term; what must then hold for everything else to
     # guided: be the one constant b, and what can the extra dimensions the contract allows do about it? Keep the
     # guided: representations of the size of F, or rounding grows with b.
-    # full: U, s, Vt = np.linalg.svd(F); r = matrix_rank; x = U[:, :r] * sqrt(s[:r]); y = Vt[:r].T * sqrt(s[:r]) / 2
-    # full: (2 x.y = F); Kx, Ky = max |x_i|^2, max |y_j|^2; phi = [x, sqrt(Kx - |x_i|^2), 0];
-    # full: psi = [y, 0, sqrt(Ky - |y_j|^2)]; b = Kx + Ky.
     U, singular, Vt = np.linalg.svd(F, full_matrices=False)
     r = int(np.linalg.matrix_rank(F))
     x = U[:, :r] * np.sqrt(singular[:r])

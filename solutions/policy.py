@@ -241,10 +241,6 @@ def two_step_mdp() -> tuple[np.ndarray, float]:
     # guided: Build a state where the best action leads somewhere the uniform policy handles badly (a state whose
     # guided: good action is rare among its actions), while another action leads somewhere mediocre but forgiving.
     # guided: Which action does pi_1 pick there, and which states does pi_1 already fix, so that pi_2 can see them?
-    # full: e.g. a start with two actions: one leads to a hub whose actions are "to the goal" and "to an absorbing
-    # full: trap", the other to a state that reaches the goal with some probability per step whatever it does. Pick
-    # full: that probability (and gamma) so the uniform policy prefers the second route but the best plan the first;
-    # full: then check both steps with gridworlds.exact offline, and return the arrays as constants.
     S, A = 5, 2
     P = np.zeros((S, A, S))
     P[0, 0, 1] = P[0, 1, 3] = 1.0  # from the start: a route that needs a good next action, or a forgiving one

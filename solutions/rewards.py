@@ -152,8 +152,6 @@ def self_normalised_standard_error(logits: Any, m: Any, rewards: Any, n_samples:
     # guided: plain mean and the plain estimator's formula does not apply. Linearise the ratio around the means of N
     # guided: and D (the delta method): which single i.i.d. term's mean does N / D then behave like, and what is its
     # guided: variance under m? Keep the denominator's mean, and think about what overflows at f = 1000.
-    # full: w = exp(f - max_x f) on states with m > 0 (0 elsewhere); D = w @ m; theta = (w * r) @ m / D;
-    # full: return sqrt((w**2 * (r - theta)**2) @ m / K) / D (theta per (s, a), broadcast over x).
     safe = np.where(sampled, logits, -np.inf)
     top = safe.max(axis=-1, keepdims=True)  # finite by the check above
     with np.errstate(invalid="ignore"):

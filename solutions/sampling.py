@@ -236,11 +236,6 @@ def trajectory_end_bias(gamma: float, horizons: Any) -> tuple[float, float]:
     # guided: overshoot, and how many anchors each trajectory holds. For redrawing, write the batch's offset law as a
     # guided: combination of what each trajectory does to it, and compare it with the geometric law offset by offset
     # guided: (total variation: the mass the geometric law has in excess). Where is the batch law below it?
-    # full: clipping: add the overshoot probabilities of every anchor of every trajectory (a geometric series per
-    # full: trajectory) and divide by the number of anchors. Redrawing: the batch law is q(k) = g(k) w(k), w piecewise
-    # full: constant between consecutive distinct lengths (np.unique, a reversed cumulative sum); the distance is the
-    # full: sum over those intervals of max(0, 1 - w) times the geometric mass of the interval, plus the tail beyond
-    # full: the longest. Compute 1 - gamma^k as -np.expm1(k * np.log(gamma)).
     if gamma == 0.0:  # every offset is 1: nothing overshoots, nothing is redrawn
         return 0.0, 0.0
     log_gamma = np.log(gamma)

@@ -238,9 +238,6 @@ def critical_noise_std(gamma: float, n_ties: int = 1) -> float:
     # guided: numerical integration, accurately (a Monte Carlo mean is far too noisy for 1e-6), then solve
     # guided: gamma * kappa(sigma) = 1 for sigma with a bracketing root finder. Where is gamma * kappa below 1, and
     # guided: what value of sigma is surely large enough (compare Y with a single normal)?
-    # full: Y has CDF Phi(y)^k and density k phi(y) Phi(y)^(k-1); kappa(s) = the integral of exp(s y) times that
-    # full: density (scipy.integrate.trapezoid on a fine grid over [-40, 40], in logs with scipy.special.log_ndtr);
-    # full: sigma = scipy.optimize.brentq(lambda s: log(gamma) + log(kappa(s)), 0, sqrt(2 log(1 / gamma))).
     single = float(np.sqrt(2.0 * np.log(1.0 / gamma)))  # kappa = exp(sigma^2 / 2) for one action
     if n_ties == 1:
         return single

@@ -1,0 +1,39 @@
+"""The assignment generator's rules that protect graded answers (``instructor/generate_assignment.py``)."""
+
+from __future__ import annotations
+
+import pytest
+
+from crl_autograder.registry import QUESTIONS
+from instructor import generate_assignment as gen
+
+SOURCE = '''
+def understood(x):
+    """Docstring."""
+    # BEGIN SOLUTION
+    # contract: returns x.
+    # guided: think.
+    # full: return x
+    return x
+    # END SOLUTION
+'''
+
+
+def _question(understanding: tuple[str, ...]):
+    q = QUESTIONS[0]
+    return type(q)(q.id, q.title, q.module, q.points, q.summary, ("understood",), understanding=understanding)
+
+
+def test_an_understanding_part_may_not_carry_a_full_hint():
+    blocks = gen.find_blocks(SOURCE.splitlines(), "x.py")
+    gen._check_parts(_question(()), blocks, "x.py")  # a plain part may show code at --hints full
+    with pytest.raises(gen.MarkerError, match="understanding part"):
+        gen._check_parts(_question(("understood",)), blocks, "x.py")
+
+
+@pytest.mark.parametrize("level", gen.LEVELS)
+def test_no_hint_level_prints_an_understanding_part_beyond_its_guide(level):
+    files = gen.generate(level)  # raises MarkerError if a solution's understanding part has a '# full:' hint
+    assert all(q.filename in files for q in QUESTIONS)
+    if level == "full":
+        assert files != gen.generate("guided")  # the full level still adds hints to the other parts
