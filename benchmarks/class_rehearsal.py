@@ -109,8 +109,10 @@ def load_course(course: Path):
 
 
 # -- the variants of each question's module ----------------------------------------------------------------------------
-def module_variants(course: Path, catalogue, modules: dict, hostile: dict, work: Path) -> dict[str, dict]:
-    """``{question: {variant: source text or None (file absent)}}`` for every question."""
+def module_variants(course: Path, catalogue, modules: dict, hostile: dict, work: Path,
+                    max_mistakes: int | None = None) -> dict[str, dict]:  # fmt: skip
+    """``{question: {variant: source text or None (file absent)}}`` for every question (with ``max_mistakes``, only
+    the first that many catalogued mistakes of each question: the meta suite's small class)."""
     out: dict[str, dict] = {}
     for q, module in modules.items():
         v = {
@@ -124,6 +126,8 @@ def module_variants(course: Path, catalogue, modules: dict, hostile: dict, work:
         if module in hostile:
             v["hostile"] = hostile[module]
         for kind, entries in (("alternative", catalogue.ALTERNATIVES), ("mistake", catalogue.CATALOGUE)):
+            if kind == "mistake" and max_mistakes is not None:
+                entries = [m for m in entries if m.question == q][:max_mistakes]
             for m in entries:
                 if m.question == q:
                     try:
@@ -349,7 +353,7 @@ def complete_results(out: Path) -> dict[str, tuple[int, str]]:
 
 # -- the rehearsal ----------------------------------------------------------------------------------------------------
 def rehearse(size: int, jobs: int, out: Path, questions: list[str] | None = None, kill_fraction: float = 0.5,
-             course: Path | None = None) -> dict:  # fmt: skip
+             course: Path | None = None, max_mistakes: int | None = None) -> dict:  # fmt: skip
     """The rehearsal (module docstring); ``course``: an earlier rehearsal's snapshot (and its calibration) to reuse."""
     out.mkdir(parents=True, exist_ok=True)
     scratch = out / "scratch"
@@ -358,7 +362,7 @@ def rehearse(size: int, jobs: int, out: Path, questions: list[str] | None = None
     catalogue, modules, points, hostile = load_course(course)
     if questions:
         modules = {q: modules[q] for q in questions}
-    variants = module_variants(course, catalogue, modules, hostile, out / "built")
+    variants = module_variants(course, catalogue, modules, hostile, out / "built", max_mistakes)
     klass = compose_class(variants, size)
     class_dir = out / "class"
     write_class(klass, variants, modules, course, class_dir)
@@ -480,10 +484,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--report", help="also write the report (without the per-run details) here")
     parser.add_argument("--keep", action="store_true", help="keep --out (default: removed when the rehearsal passes)")
     parser.add_argument("--course", help="reuse this snapshot (an earlier rehearsal's OUT/course) and its calibration")
+    parser.add_argument("--max-mistakes", type=int, help="only the first N catalogued mistakes of each question")
     args = parser.parse_args(argv)
     out = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="crl-rehearsal-"))
     course = Path(args.course).resolve() if args.course else None
-    report = rehearse(args.size, args.jobs, out.resolve(), args.questions, args.kill_at, course)
+    report = rehearse(args.size, args.jobs, out.resolve(), args.questions, args.kill_at, course, args.max_mistakes)
     shown = {k: v for k, v in report.items() if k != "runs"}
     print(json.dumps(shown, indent=1))
     if args.report:

@@ -1,6 +1,7 @@
 """Meta-test: the class rehearsal (``benchmarks/class_rehearsal.py``) in small: 30 submissions graded on Q2 and Q6 by
-``crl-grade``, killed with SIGKILL halfway and resumed. Every score is the expected one, the rerun skips exactly what
-was finished and grades the rest once, nothing is left running or written outside the rehearsal's folder.
+``crl-grade`` (three catalogued mistakes of each, the others in the full rehearsal), killed with SIGKILL halfway and
+resumed. Every score is the expected one, the rerun skips exactly what was finished and grades the rest once, nothing
+is left running or written outside the rehearsal's folder.
 
 The full class (300 submissions, every question) is the benchmark itself; its figures are in ``tests/GRADER_NOTES.md``.
 """
@@ -20,7 +21,7 @@ pytestmark = pytest.mark.meta
 def test_meta_class_rehearsal_small(tmp_path):
     out = tmp_path / "rehearsal"
     cmd = [sys.executable, os.path.join(REPO, "benchmarks", "class_rehearsal.py"), "--size", "30", "--jobs", "2"]
-    cmd += ["--questions", "q2", "q6", "--out", str(out), "--keep"]
+    cmd += ["--questions", "q2", "q6", "--max-mistakes", "3", "--out", str(out), "--keep"]
     env = dict(os.environ, OMP_NUM_THREADS="1")
     proc = run(cmd, capture_output=True, text=True, timeout=900, env=env, lanes=2)  # --jobs 2: both harness lanes
     assert (out / "report.json").exists(), proc.stdout[-2000:] + proc.stderr[-3000:]
