@@ -207,8 +207,7 @@ def two_step_mdp() -> tuple[np.ndarray, float]:
     #   gamma is a float in (0, 1). pi_1 is far from optimal: V^{pi_1}[s, g] < V*[s, g] - 0.2 for at least one (s, g).
     #   pi_2 is optimal: V^{pi_2}[s, g] >= V*[s, g] - 1e-9 for every (s, g). Build it by hand (or find it offline): a
     #   graded part may not call gridworlds.exact while it runs.
-    # Guide: the first step judges each action by what follows it under the uniform policy, not under good play. Build a
-    #   state where the best action leads somewhere the uniform policy handles badly (a state whose good action is rare
-    #   among its actions), while another action leads somewhere mediocre but forgiving. Which action does pi_1 pick
-    #   there, and which states does pi_1 already fix, so that pi_2 can see them?
+    # Guide: the first step judges each action by what follows it under the uniform policy, not under good play. Where
+    #   can a step judged under the uniform policy choose wrongly, and what must pi_1 already have changed elsewhere for
+    #   pi_2 to choose rightly? Check both steps exactly, offline, before you return it.
     raise NotImplementedError("Q4 two_step_mdp is not implemented yet: see the TODO above")

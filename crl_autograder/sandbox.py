@@ -408,7 +408,10 @@ class Worker:
             {
                 "kind": "timeout",
                 "type": "Timeout",
-                "message": f"did not finish within {timeout:g} s (an infinite loop, or a Python loop over samples?)",
+                "message": (
+                    f"did not finish within {timeout:g} s (an infinite loop, or a Python loop over samples? If the "
+                    "machine is busy, time limits can be stretched: pytest --grader-timeout-scale=3)"
+                ),
                 "traceback": "",
                 "stdout": "",
             }

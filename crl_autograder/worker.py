@@ -106,6 +106,7 @@ def _serve(submission_dir: str, module_name: str, req_fd: int, resp_fd: int, pro
     """The worker proper: say which protections hold, then import the student's module and answer requests."""
     from crl_autograder import wire
 
+    _preload_libraries(submission_dir, module_name)
     # Sent before any student code runs, so the grader can trust it.
     _write_all(resp_fd, wire.encode({"hello": protections}))
     from crl_autograder import probes
@@ -121,6 +122,24 @@ def _serve(submission_dir: str, module_name: str, req_fd: int, resp_fd: int, pro
         except EOFError:
             return
         _write_all(resp_fd, _answer(probes, wire, loader, request, guard))
+
+
+def _preload_libraries(submission_dir: str, module_name: str) -> None:
+    """Import numpy, and torch where the student's file mentions it, before the hello frame: the start-up has its
+    own 60 s allowance, while an import inside the first request would count against that test's call timeout (at
+    a load of 20 on two cores ``import torch`` alone took 19 s, and correct Q3 and Q7 modules timed out)."""
+    import numpy  # noqa: F401  (trusted code, before any student code)
+
+    try:
+        with open(os.path.join(submission_dir, module_name + ".py"), errors="replace") as f:
+            wants_torch = "torch" in f.read(1_000_000)
+    except OSError:
+        return
+    if wants_torch:
+        try:
+            import torch  # noqa: F401
+        except ImportError:
+            pass  # the student's import will then fail and say so in the first request
 
 
 def _call_guard(submission_dir: str) -> Any:

@@ -75,14 +75,15 @@ def infonce_loss(logits: torch.Tensor, logsumexp_penalty: float = 0.0) -> torch.
     The first term is a ``B``-way cross-entropy: row ``i`` must pick its own future ``g_i`` among the batch's goals.
     It is unchanged when any constant ``c_i`` is added to row ``i``, so on its own it determines ``f`` only up to a
     per-``(s, a)`` constant: its minimisers are ``log R(s, a, g) + c(s, a)``. The penalty (coefficient
-    ``c = logsumexp_penalty``) pins the constant: ``logsumexp_j L[i, j] - log B = log mean_j exp L[i, j]`` estimates
-    ``log E_{g ~ m}[exp f(s, a, g)]``, which is 0 at ``f = log R`` (because ``E_m[R] = 1``). At a finite batch the
-    sample mean is a biased estimate (its log is, by Jensen), so the penalised optimum sits slightly off: by about
-    ``-log(1 + (E_M[R] - 1) / B)`` per row (the notes derive it, Sec. 2.5); it vanishes as ``B -> inf``.
+    ``lambda = logsumexp_penalty``) pins the constant: ``logsumexp_j L[i, j] - log B = log mean_j exp L[i, j]``
+    estimates ``log E_{g ~ m}[exp f(s, a, g)]``, which is 0 at ``f = log R`` (because ``E_m[R] = 1``). At a finite
+    batch the penalty squares the log of a sample mean, whose expectation lies below the log of its mean (Jensen),
+    so the penalised optimum sits slightly off: by about ``-(E_M[R] - 1) / (2 B)`` per row (the notes derive and
+    measure it, Sec. 2.5). It vanishes as ``B -> inf``.
 
     Args:
         logits: float tensor ``(B, B)``, ``logits[i, j] = f(s_i, a_i, g_j)``.
-        logsumexp_penalty: coefficient ``c >= 0`` of the penalty.
+        logsumexp_penalty: coefficient ``lambda >= 0`` of the penalty.
 
     Returns:
         scalar tensor.

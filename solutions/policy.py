@@ -238,9 +238,8 @@ def two_step_mdp() -> tuple[np.ndarray, float]:
     # contract: pi_2 is optimal: V^{pi_2}[s, g] >= V*[s, g] - 1e-9 for every (s, g).
     # contract: Build it by hand (or find it offline): a graded part may not call gridworlds.exact while it runs.
     # guided: the first step judges each action by what follows it under the uniform policy, not under good play.
-    # guided: Build a state where the best action leads somewhere the uniform policy handles badly (a state whose
-    # guided: good action is rare among its actions), while another action leads somewhere mediocre but forgiving.
-    # guided: Which action does pi_1 pick there, and which states does pi_1 already fix, so that pi_2 can see them?
+    # guided: Where can a step judged under the uniform policy choose wrongly, and what must pi_1 already have
+    # guided: changed elsewhere for pi_2 to choose rightly? Check both steps exactly, offline, before you return it.
     S, A = 5, 2
     P = np.zeros((S, A, S))
     P[0, 0, 1] = P[0, 1, 3] = 1.0  # from the start: a route that needs a good next action, or a forgiving one

@@ -2,10 +2,10 @@
 and what trajectory ends do to the pairs.
 
 Truths: the geometric law of the offset (CONVENTIONS.md), the exact law of the positive pairs of a dataset (every
-``(i, t, Delta)`` enumerated), ``gridworlds.exact.discounted_occupancy`` and Monte Carlo tolerances of 5 standard
-errors at fixed seeds (a correct implementation fails one of these checks with probability well under 1e-4; the
-seeds are fixed, so grading is deterministic). The estimators are graded by their law, so the exact answer in place
-of a simulation fails.
+``(i, t, Delta)`` enumerated), ``gridworlds.exact.discounted_occupancy`` and Monte Carlo tolerances of ``Z`` standard
+errors at fixed seeds (a correct implementation fails each check with probability under 1e-4, designed and measured in
+tests/GRADER_NOTES.md; the seeds are fixed, so grading is deterministic). The estimators are graded by their law, so
+the exact answer in place of a simulation fails.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from crl_autograder import feedback as fb
 from crl_autograder.sandbox import dataset, rng
 
 pytestmark = pytest.mark.question("q1")
-Z = 5.0  # standard errors allowed in Monte Carlo checks
+Z = 6.0  # standard errors allowed in Monte Carlo checks (tests/GRADER_NOTES.md: the false-negative design)
 
 
 @pytest.mark.points(1)
@@ -300,7 +300,7 @@ def test_q1_occupancy_from_pairs_counts(student):
 
 @pytest.mark.points(1)
 def test_q1_monte_carlo_occupancy_matches_exact(student):
-    """monte_carlo_occupancy agrees with the exact M within 5 standard errors, and its rows sum to 1."""
+    """monte_carlo_occupancy agrees with the exact M within Z standard errors, and its rows sum to 1."""
     gamma, n = 0.8, 3000
     env, P = problems.grid("open", 3, 0.2)
     S, A = P.shape[:2]

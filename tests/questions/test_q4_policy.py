@@ -17,7 +17,7 @@ from crl_autograder.sandbox import rng
 from gridworlds import exact
 
 pytestmark = pytest.mark.question("q4")
-Z = 5.0  # standard errors allowed in Monte Carlo checks
+Z = 6.0  # standard errors allowed in Monte Carlo checks (tests/GRADER_NOTES.md: the false-negative design)
 
 
 def _greedy(student, values: np.ndarray, shown: str, **kw) -> np.ndarray:
@@ -140,7 +140,7 @@ def _check_rollouts(student, slip: float, horizon: int, reps: int, seed: int, op
     out = fb.array(out, checked=shown, name="reached", shape=starts.shape, kind="b", inputs=inputs)
     rate = out.reshape(S, S, reps).mean(-1)
     want = reach_probability(P, actions, horizon)
-    tol = 5 * np.sqrt(want * (1 - want) / reps) + 1.0 / reps
+    tol = Z * np.sqrt(want * (1 - want) / reps) + 1.0 / reps
     if np.any(np.abs(rate - want) > tol):
         fb.close(
             rate,
@@ -151,7 +151,7 @@ def _check_rollouts(student, slip: float, horizon: int, reps: int, seed: int, op
             atol=0,
             rtol=0,
             inputs=inputs,
-            expected_from="exact reaching probability, 5 standard errors allowed",
+            expected_from=f"exact reaching probability, {Z:g} standard errors allowed",
             hint="success means s_t = g for some 1 <= t <= horizon (exactly horizon steps): starting on the goal "
             "does not count, and each step uses actions[s, g] of the current state",
         )
