@@ -25,8 +25,12 @@ from scipy import stats
 COURSE = Path(__file__).resolve().parents[1]
 QUESTIONS = COURSE / "tests" / "questions"
 START, END = "<!-- false-negative table: start -->", "<!-- false-negative table: end -->"
-Z = 5.0
-NORMAL_TWO_SIDED = 2 * stats.norm.sf(Z)  # 5.7e-7
+Z = 5.0  # the threshold of the test modules that do not set their own ``Z``
+
+
+def _z(module: str) -> float:
+    """The test module's own threshold ``Z`` in standard errors (Q1 and Q4 set 6), else the default 5."""
+    return float(getattr(_module(module), "Z", Z))
 
 
 def _module(name: str):
@@ -53,25 +57,27 @@ def outside(n: np.ndarray | int, p: np.ndarray, tol: np.ndarray) -> np.ndarray:
     return rate
 
 
-def z_outside(n: int, p: float) -> float:
-    """``Pr(|X - n p| / sqrt(n p (1 - p)) > Z)`` for ``X ~ Binomial(n, p)``."""
-    return float(outside(n, p, Z * math.sqrt(p * (1 - p) / n)))
+def z_outside(n: int, p: float, z: float = Z) -> float:
+    """``Pr(|X - n p| / sqrt(n p (1 - p)) > z)`` for ``X ~ Binomial(n, p)``."""
+    return float(outside(n, p, z * math.sqrt(p * (1 - p) / n)))
 
 
 # -- one function per statistical test: (statistic and law, threshold, designed rate) ---------------------------------
 def _offsets_law() -> tuple[str, str, float]:
+    Z = _z("test_q1_sampling")
     n, gamma = 200_000, 0.8
     k = np.arange(1, 11)
     want = (1 - gamma) * gamma ** (k - 1)
     cells = outside(n, want, Z * np.sqrt(want * (1 - want) / n)).sum()
     return (
         f"the mean of n = {n} geometric offsets (CLT normal) and the frequencies of Delta = 1..10 (Binomial(n, p_k))",
-        "5 standard errors, two-sided, each of the 11",
-        float(cells + NORMAL_TWO_SIDED),
+        f"{Z:g} standard errors, two-sided, each of the 11",
+        float(cells + 2 * stats.norm.sf(Z)),
     )
 
 
 def _pairs_exact_law() -> tuple[str, str, float]:
+    Z = _z("test_q1_sampling")
     t = _module("test_q1_sampling")
     gamma, batch = 0.8, 200_000
     ds, P, _ = t._uniform_data(300, 5, seed=5)
@@ -82,12 +88,13 @@ def _pairs_exact_law() -> tuple[str, str, float]:
     return (
         f"the count of each (s, a, future) among {batch} pairs: Binomial({batch}, exact law of the pair), "
         f"{cells} cells with mass",
-        "5 standard errors per cell",
+        f"{Z:g} standard errors per cell",
         float(rate),
     )
 
 
 def _clock() -> tuple[str, str, float]:
+    Z = _z("test_q1_sampling")
     T, gamma, batch = 8, 0.8, 100_000  # 50 clock trajectories: the law does not depend on their number
     k = np.arange(1, T + 1)
     want = (1 - gamma) * gamma ** (k - 1)
@@ -100,12 +107,13 @@ def _clock() -> tuple[str, str, float]:
     return (
         f"offset frequencies (8 cells, Binomial({batch}, truncated geometric)) and, per offset, the anchor "
         "frequencies (36 cells, Binomial(N_k, 1/(T - k + 1)) at N_k = its expectation)",
-        "5 standard errors per cell",
+        f"{Z:g} standard errors per cell",
         float(rate),
     )
 
 
 def _mc_exact() -> tuple[str, str, float]:
+    Z = _z("test_q1_sampling")
     t = _module("test_q1_sampling")
     gamma, n = 0.8, 3000
     P, pi, _ = t._mc_problem()
@@ -113,22 +121,24 @@ def _mc_exact() -> tuple[str, str, float]:
     rate = outside(n, M, Z * np.sqrt(M * (1 - M) / n) + 1.0 / n).sum()
     return (
         f"each entry of the estimate: Binomial({n}, M[s, a, x]) / {n}, {M.size} cells",
-        "5 standard errors + 1/n per cell",
+        f"{Z:g} standard errors + 1/n per cell",
         float(rate),
     )
 
 
 def _mc_spread() -> tuple[str, str, float]:
+    Z = _z("test_q1_sampling")
     seeds = 40
     return (
         f"the mean of {seeds} per-seed ratios mean((M_hat - M)^2) / mean(M (1 - M) / n) (each of expectation 1, "
         f"an average over 405 cells, near normal): a t statistic with {seeds - 1} degrees of freedom",
-        "|mean - 1| <= 5 standard errors (estimated from the 40 ratios)",
+        f"|mean - 1| <= {Z:g} standard errors (estimated from the 40 ratios)",
         float(2 * stats.t.sf(Z, seeds - 1)),
     )
 
 
 def _rollouts() -> tuple[str, str, float]:
+    Z = _z("test_q4_policy")
     t = _module("test_q4_policy")
     reps, horizon = 400, 4
     _, P = t.problems.grid("open", 3, 0.3)
@@ -139,20 +149,21 @@ def _rollouts() -> tuple[str, str, float]:
     return (
         f"the success count of each (start, goal): Binomial({reps}, exact reach probability), {want.size} cells "
         "(the slip-free part is exact)",
-        "5 standard errors + 1/reps per cell",
+        f"{Z:g} standard errors + 1/reps per cell",
         float(rate),
     )
 
 
 def _collect() -> tuple[str, str, float]:
+    Z = _z("test_q4_policy")
     n, length, eps, S, A = 300, 30, 0.3, 9, 5
     p = 1 - eps + eps / A
-    goals = S * z_outside(n, 1 / S)
+    goals = S * z_outside(n, 1 / S, Z)
     return (
         f"greedy actions among {n * length} steps: Binomial({n * length}, {p:.2f}); commanded goals: "
         f"Binomial({n}, 1/{S}) per goal",
-        "|z| <= 5 for the fraction and each of the 9 goal counts",
-        float(z_outside(n * length, p) + goals),
+        f"|z| <= {Z:g} for the fraction and each of the 9 goal counts",
+        float(z_outside(n * length, p, Z) + goals),
     )
 
 
