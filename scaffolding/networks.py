@@ -140,14 +140,6 @@ class CriticBase(nn.Module):
         h_g = x_g @ first.weight[:, n_sa:].T  # (B', h)
         return rest(h_sa[:, None, :] + h_g[None, :, :]).squeeze(-1)
 
-    # kept for older callers of the first version
-    def _mlp_pairwise(self, x_sa: torch.Tensor, x_g: torch.Tensor) -> torch.Tensor:
-        first, rest = self.net[0], self.net[1:]
-        n_sa = x_sa.shape[1]
-        h_sa = x_sa @ first.weight[:, :n_sa].T + first.bias
-        h_g = x_g @ first.weight[:, n_sa:].T
-        return rest(h_sa[:, None, :] + h_g[None, :, :]).squeeze(-1)
-
     @torch.no_grad()
     def logit_table(self) -> np.ndarray:
         """``f(s, a, g)`` for every triple as a float64 numpy array ``(S, A, S)`` (uses the student's ``pairwise``)."""

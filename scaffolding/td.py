@@ -1,7 +1,7 @@
 r"""Question 7's given code: the input checks of the student's TD functions and the training loops that call them.
 
-The loops call the student's functions through the module passed as ``module=`` (``assignment.td``, ``solutions.td``
-or a student's ``td.py``), so the student's versions are what runs; the grader runs its own copy of this file. Their
+The loops call the student's functions through the module passed as ``module=`` (``assignment.td`` or a student's
+``td.py``), so the student's versions are what runs; the grader runs its own copy of this file. Their
 settings are ``scaffolding.config.TDConfig`` (the ``td`` preset).
 
 ==================  ================================================================  ===========================

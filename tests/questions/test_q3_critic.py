@@ -250,7 +250,7 @@ def _critic(student, parametrisation: str):
     )
     table = part("table", "logit_table()", (S, A, S))
     fb.close(
-        table[s][:, None, :][np.arange(B), 0][:, g] if False else table[s, a][:, g],
+        table[s, a][:, g],
         pair,
         checked=f"{shown}: logit_table()[s_i, a_i, g_j] equals pairwise[i, j]",
         name="logit_table",

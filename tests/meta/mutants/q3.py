@@ -65,7 +65,7 @@ def infonce_loss(logits, logsumexp_penalty=0.0):
             "Critic.pairwise": """
 def pairwise(self, states, actions, goals):
     if self.parametrisation == "mlp":
-        return self._mlp_pairwise(self.encode_state_action(states, actions), self.encode_goal(goals))
+        return self.mlp_pairwise(states, actions, goals)
     phi, psi = self.phi(states, actions), self.psi(goals)
     if self.parametrisation == "inner_product":
         return phi @ psi.T
@@ -111,7 +111,7 @@ def binary_nce_loss(logits):
             "Critic.pairwise": """
 def pairwise(self, states, actions, goals):
     if self.parametrisation == "mlp":
-        return self._mlp_pairwise(self.encode_state_action(states, actions), self.encode_goal(goals))
+        return self.mlp_pairwise(states, actions, goals)
     phi, psi = self.phi(states, actions), self.psi(goals)
     if self.parametrisation == "inner_product":
         return phi @ psi.T
@@ -191,7 +191,7 @@ def infonce_offset(logits, m):
     return (top + np.log(np.exp(logits - top).mean(axis=2, keepdims=True)))[:, :, 0]
 """
         },
-        cause="weight by m",
+        cause="with the weights m",
     ),
     # -- v3: every contract clause ------------------------------------------------------------------------------------
     M(

@@ -258,14 +258,6 @@ def greedy_action_in_representation(phi_sa, psi_g):
         cause="so that b absorbs them",
     ),
     M(
-        "q5-embedding-rank-zero",
-        "q5",
-        "l2",
-        "l2_embedding balances the factors without a guard: the all-zero table gives 0 / 0 = NaN",
-        edits=(("l2_embedding", "if r:  # balance", "if True:  # balance"),),
-        cause="the all-zero table, rank 0",
-    ),
-    M(
         "q5-embedding-loose-rank",
         "q5",
         "l2",

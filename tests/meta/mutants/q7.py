@@ -267,7 +267,7 @@ def sr_td_update(M, states, actions, next_states, next_acts, gamma, lr):
                 "return M + lr * total / count[..., None]",
             ),
         ),
-        cause="rows of unvisited pairs stay as they are",
+        cause="0/0",
     ),
     M(
         "q7-sr-sum-not-mean",
