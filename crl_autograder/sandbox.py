@@ -22,12 +22,15 @@ torch, pytest, ``json``) reaches the assertions or the results file.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import resource
+import select
 import selectors
 import shutil
 import signal
+import socket
 import subprocess
 import sys
 import tempfile
@@ -124,8 +127,10 @@ def can_drop_privileges() -> bool:
     return all(_others_can_reach(p) for p in paths)
 
 
-def _limits(limits: Limits, drop: bool) -> Any:
-    """The ``preexec_fn`` of a worker: its resource limits, the end of the worker when the grader dies, the uid."""
+def _limits(limits: Limits, drop: bool, cpu: bool = True) -> Any:
+    """The ``preexec_fn`` of a worker: its resource limits, the end of the worker when the grader dies, the uid.
+    Without ``cpu`` (the fork server) no CPU limit: each forked keeper sets its own, so the server's preload does not
+    count against any worker's CPU time."""
 
     def apply() -> None:
         # The trusted preload's ceiling; the worker lowers it to (mapped after the preload) + memory_mb.
@@ -134,7 +139,8 @@ def _limits(limits: Limits, drop: bool) -> Any:
         resource.setrlimit(resource.RLIMIT_FSIZE, (limits.file_mb << 20, limits.file_mb << 20))
         resource.setrlimit(resource.RLIMIT_CORE, (0, 0))
         # SIGXCPU at the soft limit (the kernel's SIGKILL at the hard one would hide which limit it was).
-        resource.setrlimit(resource.RLIMIT_CPU, (limits.cpu_seconds, limits.cpu_seconds + 5))
+        if cpu:
+            resource.setrlimit(resource.RLIMIT_CPU, (limits.cpu_seconds, limits.cpu_seconds + 5))
         resource.setrlimit(resource.RLIMIT_NOFILE, (limits.open_files, limits.open_files))
         # The keeper hears of the grader's death (even by SIGKILL) and takes its whole tree down with it.
         try:
@@ -187,11 +193,166 @@ def _protocol_failure(type_name: str, message: str) -> StudentFailure:
     return StudentFailure({"kind": "protocol", "type": type_name, "message": message, "traceback": "", "stdout": ""})
 
 
+#: Environment variable that turns the fork server off (``0``): every worker is then a fresh ``exec`` of the
+#: interpreter, as before the server existed (slower by the imports, the same protections).
+FORK_SERVER_ENV = "CRL_GRADER_FORK_SERVER"
+
+
+def _environment(home: str) -> dict:
+    """A worker's whole environment (nothing of the grader's is inherited)."""
+    return {
+        "PATH": "/usr/bin:/bin",
+        "HOME": home,
+        "TMPDIR": home,
+        "OMP_NUM_THREADS": "1",
+        "MKL_NUM_THREADS": "1",
+        "OPENBLAS_NUM_THREADS": "1",
+        "PYTHONHASHSEED": "0",
+        "PYTHONDONTWRITEBYTECODE": "1",
+        "MPLBACKEND": "Agg",
+        "MPLCONFIGDIR": os.path.join(home, ".matplotlib"),
+        "TQDM_DISABLE": "1",
+    }
+
+
+class _ForkedKeeper:
+    """A keeper forked by the fork server, with the part of ``subprocess.Popen``'s interface that ``Worker`` uses.
+    It is the server's child, not ours: its wait status arrives on a pipe the server writes when it reaps it, and
+    signals go through a pidfd (never to a recycled pid)."""
+
+    def __init__(self, pid: int, status_r: int) -> None:
+        self.pid = pid
+        self.returncode: int | None = None
+        self._status_r = status_r
+        try:
+            self._pidfd: int | None = os.pidfd_open(pid)
+        except (AttributeError, OSError):
+            self._pidfd = None
+
+    def _read_status(self) -> None:
+        try:
+            data = os.read(self._status_r, 4)
+        except BlockingIOError:
+            return
+        if len(data) == 4:
+            self.returncode = os.waitstatus_to_exitcode(int.from_bytes(data, "big", signed=True))
+        else:  # the server ended without reporting (it was killed): the keeper's end is unknown
+            self.returncode = -signal.SIGKILL
+        self._close()
+
+    def _close(self) -> None:
+        for name in ("_status_r", "_pidfd"):
+            fd = getattr(self, name)
+            if fd is not None:
+                with contextlib.suppress(OSError):
+                    os.close(fd)
+                setattr(self, name, None)
+
+    def poll(self) -> int | None:
+        if self.returncode is None and self._status_r is not None:
+            os.set_blocking(self._status_r, False)
+            self._read_status()
+        return self.returncode
+
+    def wait(self, timeout: float | None = None) -> int:
+        if self.returncode is None and self._status_r is not None:
+            os.set_blocking(self._status_r, True)
+            ready, _, _ = select.select([self._status_r], [], [], timeout)
+            if not ready:
+                raise subprocess.TimeoutExpired("keeper", timeout or 0)
+            self._read_status()
+        assert self.returncode is not None
+        return self.returncode
+
+    def send_signal(self, sig: int) -> None:
+        if self.poll() is not None:
+            return
+        if self._pidfd is not None:
+            signal.pidfd_send_signal(self._pidfd, sig)
+        else:
+            os.kill(self.pid, sig)
+
+    def kill(self) -> None:
+        self.send_signal(signal.SIGKILL)
+
+
+class ForkServer:
+    """One preloaded ``python -I -S worker.py --fork-server`` per submission (and uid), started with the workers'
+    limits except CPU time; ``spawn`` gets a keeper forked from it, with the module's pipes, log, folder and
+    environment. Saves each worker the interpreter start and the numpy/torch/grader imports."""
+
+    def __init__(self, home: str, limits: Limits, drop: bool, python_path: list[str]) -> None:
+        self.control, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+        settings = {"path": python_path}
+        try:
+            self.proc = subprocess.Popen(
+                [sys.executable, "-I", "-S", "-B", WORKER_SCRIPT, "--fork-server", str(theirs.fileno())]
+                + [json.dumps(settings)],
+                stdin=subprocess.DEVNULL,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+                pass_fds=(theirs.fileno(),),
+                cwd=home,
+                env=_environment(home),
+                start_new_session=True,
+                preexec_fn=_limits(limits, drop, cpu=False),
+            )
+        finally:
+            theirs.close()
+        self.limits = limits
+        self._expect({"ready"}, 60.0)
+
+    def _expect(self, keys: set, timeout: float) -> dict:
+        ready, _, _ = select.select([self.control], [], [], timeout)
+        data = self.control.recv(1 << 16) if ready else b""
+        try:
+            answer = json.loads(data) if data else {}
+        except json.JSONDecodeError:
+            answer = {}
+        if not keys & set(answer):
+            self.stop()
+            raise OSError(f"the fork server did not answer ({answer.get('error', 'no reply')})")
+        return answer
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def spawn(self, submission_dir: str, module: str, home: str, settings: dict, req_r: int, resp_w: int,
+              log_fd: int) -> _ForkedKeeper:  # fmt: skip
+        status_r, status_w = os.pipe()
+        request = {
+            "submission_dir": submission_dir,
+            "module": module,
+            "home": home,
+            "env": _environment(home),
+            "settings": settings,
+            "cpu_seconds": self.limits.cpu_seconds,
+        }
+        try:
+            socket.send_fds(self.control, [json.dumps(request).encode()], [req_r, resp_w, status_w, log_fd])
+            pid = int(self._expect({"pid"}, 30.0)["pid"])
+        except (OSError, ValueError):
+            os.close(status_r)
+            raise
+        finally:
+            os.close(status_w)
+        return _ForkedKeeper(pid, status_r)
+
+    def stop(self) -> None:
+        with contextlib.suppress(OSError):
+            self.control.close()
+        if self.proc.poll() is None:
+            self.proc.kill()
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            self.proc.wait(timeout=5)
+
+
 class Worker:
     """One persistent worker process for one module of one submission."""
 
     def __init__(self, submission_dir: str, module: str, workdir: str, limits: Limits, drop_privileges: bool,
-                 confine_mode: str = "auto", python_path: list[str] | None = None) -> None:  # fmt: skip
+                 confine_mode: str = "auto", python_path: list[str] | None = None,
+                 fork_server: Any = None) -> None:  # fmt: skip
         self.submission_dir = submission_dir
         self.module = module
         self.workdir = workdir
@@ -206,21 +367,8 @@ class Worker:
         #: What the worker said about itself before running student code (``confine``), last start.
         self.protections: dict = {}
         self.startup_seconds: list[float] = []
-
-    def _environment(self, home: str) -> dict:
-        return {
-            "PATH": "/usr/bin:/bin",
-            "HOME": home,
-            "TMPDIR": home,
-            "OMP_NUM_THREADS": "1",
-            "MKL_NUM_THREADS": "1",
-            "OPENBLAS_NUM_THREADS": "1",
-            "PYTHONHASHSEED": "0",
-            "PYTHONDONTWRITEBYTECODE": "1",
-            "MPLBACKEND": "Agg",
-            "MPLCONFIGDIR": os.path.join(home, ".matplotlib"),
-            "TQDM_DISABLE": "1",
-        }
+        #: ``fork_server(drop)``: the submission's live fork server for that uid (None: exec every worker).
+        self.fork_server = fork_server
 
     def _spawn(self) -> None:
         req_r, self.req_w = os.pipe()
@@ -241,18 +389,12 @@ class Worker:
         self.log = open(self.log_path, "wb")  # noqa: SIM115 - kept open for the worker's lifetime
         started = time.perf_counter()
         try:
-            self.proc = subprocess.Popen(
-                [sys.executable, "-I", "-S", "-B", WORKER_SCRIPT, self.submission_dir, self.module]
-                + [str(req_r), str(resp_w), json.dumps(settings)],
-                stdin=subprocess.DEVNULL,
-                stdout=self.log,
-                stderr=subprocess.STDOUT,
-                pass_fds=(req_r, resp_w),
-                cwd=home,
-                env=self._environment(home),
-                start_new_session=True,
-                preexec_fn=_limits(self.limits, self.drop),
-            )
+            if self.fork_server is not None:
+                server = self.fork_server(self.drop)
+                self.proc = server.spawn(self.submission_dir, self.module, home, settings, req_r, resp_w,
+                                         self.log.fileno())  # fmt: skip
+            else:
+                self.proc = self._exec(home, settings, req_r, resp_w)
         finally:
             os.close(req_r)
             os.close(resp_w)
@@ -260,6 +402,21 @@ class Worker:
         hello = self._read_frame(time.monotonic() + 60.0, 60.0)
         self.protections = dict(hello.get("hello", {})) if isinstance(hello, dict) else {}
         self.startup_seconds.append(time.perf_counter() - started)
+
+    def _exec(self, home: str, settings: dict, req_r: int, resp_w: int) -> subprocess.Popen:
+        """A fresh interpreter as the keeper (without the fork server)."""
+        return subprocess.Popen(
+            [sys.executable, "-I", "-S", "-B", WORKER_SCRIPT, self.submission_dir, self.module]
+            + [str(req_r), str(resp_w), json.dumps(settings)],
+            stdin=subprocess.DEVNULL,
+            stdout=self.log,
+            stderr=subprocess.STDOUT,
+            pass_fds=(req_r, resp_w),
+            cwd=home,
+            env=_environment(home),
+            start_new_session=True,
+            preexec_fn=_limits(self.limits, self.drop),
+        )
 
     def _start(self) -> None:
         """Start the worker; if it cannot run as ``nobody`` (an unreadable interpreter, say), say so and fall back to
@@ -465,12 +622,30 @@ class Submission:
         self.root = tempfile.mkdtemp(prefix="crl-grade-")
         self.directory = copy_submission(self.source_dir, self.root) if os.path.isdir(self.source_dir) else None
         self.workers: dict[str, Worker] = {}
+        self.fork_servers: dict[bool, ForkServer] = {}
+        self.use_fork_server = os.environ.get(FORK_SERVER_ENV, "1") != "0" and hasattr(socket, "send_fds")
+
+    def fork_server(self, drop: bool) -> ForkServer:
+        """The live fork server for workers with (``drop``) or without the uid of nobody, started on first use and
+        again if it died (a student's code cannot reach it from a namespace or under Landlock; without either, a
+        killed server costs one start)."""
+        server = self.fork_servers.get(drop)
+        if server is None or not server.alive():
+            if server is not None:
+                server.stop()
+            home = os.path.join(self.root, f"fork-server-{'nobody' if drop else 'grader'}")
+            os.makedirs(home, exist_ok=True)
+            if drop:
+                os.chown(home, NOBODY, NOBODY)
+            os.chmod(home, 0o700)
+            server = self.fork_servers[drop] = ForkServer(home, self.limits, drop, self.python_path)
+        return server
 
     def worker(self, module: str) -> Worker:
         if module not in self.workers:
             self.workers[module] = Worker(
                 self.directory or "/nonexistent", module, self.root, self.limits, self.drop, self.confine_mode,
-                self.python_path,
+                self.python_path, self.fork_server if self.use_fork_server else None,
             )  # fmt: skip
         return self.workers[module]
 
@@ -516,6 +691,7 @@ class Submission:
             "protections": {k: v[0] if len(v) == 1 else v for k, v in protections.items()},
             "limits": self.limits.describe(),
             "worker_starts": len(starts),
+            "worker_start": "forked from a preloaded fork server" if self.use_fork_server else "exec",
             "worker_start_seconds_mean": round(sum(starts) / len(starts), 4) if starts else None,
             "warnings": warnings,
         }
@@ -524,4 +700,7 @@ class Submission:
         for w in self.workers.values():
             w.stop()
         self.workers.clear()
+        for server in self.fork_servers.values():
+            server.stop()
+        self.fork_servers.clear()
         shutil.rmtree(self.root, ignore_errors=True)

@@ -1,9 +1,12 @@
 """The worker process: imports one student module and runs trusted probes on it, one request at a time.
 
-Started by ``sandbox.Worker`` as ``python -I worker.py SUBMISSION_DIR MODULE REQUEST_FD RESPONSE_FD SETTINGS`` with
-resource limits, a new session and (when the grader runs as root) the uid of ``nobody``. Requests and responses are
-``wire`` frames on two private pipes; the student's prints are captured per request and cut to a few kB, so nothing
-the student writes to stdout can be mistaken for a response.
+Started by ``sandbox.Worker`` as ``python -I -S worker.py SUBMISSION_DIR MODULE REQUEST_FD RESPONSE_FD SETTINGS``
+with resource limits, a new session and (when the grader runs as root) the uid of ``nobody``; or, by default, forked
+from the submission's *fork server* (``python -I -S worker.py --fork-server``, started the same way, which has
+imported numpy, torch and the grader's probes once: ``_fork_server``). A forked keeper gets the same limits, session,
+environment, working folder and file descriptors as an exec'd one, before any student code exists. Requests and
+responses are ``wire`` frames on two private pipes; the student's prints are captured per request and cut to a few
+kB, so nothing the student writes to stdout can be mistaken for a response.
 
 The process that the grader starts is the *keeper*; it never runs student code. It moves into new user, PID and
 network namespaces where the kernel allows (``confine``) and forks::
@@ -317,15 +320,18 @@ def _namespace_init(run: Any, status_w: int, alive_r: int, pipes: tuple[int, int
             os._exit(0)
 
 
-def main() -> None:
-    submission_dir, module_name, req_fd, resp_fd = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
-    settings = json.loads(sys.argv[5]) if len(sys.argv) > 5 else {"home": os.getcwd()}
-    # Started with -S: no .pth file or sitecustomize ran. The grader's own root comes first (the worker uses the
-    # same gridworlds and scaffolding as the grader, even in the Gradescope bundle where they are not installed),
-    # then the interpreter's package folders as the grader listed them.
+def _grader_path(settings: dict) -> None:
+    """Started with -S: no .pth file or sitecustomize ran. The grader's own root comes first (the worker uses the
+    same gridworlds and scaffolding as the grader, even in the Gradescope bundle where they are not installed), then
+    the interpreter's package folders as the grader listed them."""
     sys.path[:0] = [os.path.dirname(_PACKAGE_DIR)]
     sys.path += [p for p in settings.get("path", []) if p not in sys.path]
     _load_autograder_package()
+
+
+def keep(submission_dir: str, module_name: str, req_fd: int, resp_fd: int, settings: dict) -> None:
+    """The keeper: confine (namespaces where the kernel allows, else a subreaper), fork the worker, wait for it,
+    kill whatever it left, and leave with its wait status. Never returns."""
     from crl_autograder import confine
 
     protections: dict = {}
@@ -376,6 +382,137 @@ def main() -> None:
         status = struct.unpack(">i", data)[0] if len(data) == 4 else status
     _reap_all(confine)
     _exit_like(status)
+
+
+# -- the fork server: one preloaded parent per submission, which forks a keeper per module ---------------------------
+def _preload_for_forks() -> None:
+    """What every keeper would import anyway, imported once in the fork server (trusted code, before any student
+    code exists in any process): numpy, torch where installed, and the grader's probes with the given code they run.
+    ``import torch`` alone costs 1.5-2.5 s per process on a 2-core machine; a fork shares it."""
+    import numpy  # noqa: F401
+
+    try:
+        import torch
+    except ImportError:
+        torch = None
+    if torch is not None:
+        # The first optimiser step imports torch._dynamo and sympy (about 800 modules): 0.5 s alone, but 4-5 s inside
+        # a student's call, where the delegation guard traces every line. One tiny step here, with torch's global
+        # generator put back, so that a keeper starts from the state a fresh interpreter has.
+        state = torch.random.get_rng_state()
+        layer = torch.nn.Linear(2, 1)
+        optimiser = torch.optim.Adam(layer.parameters(), lr=1e-3)
+        layer(torch.zeros(1, 2)).sum().backward()
+        optimiser.step()
+        torch.random.set_rng_state(state)
+    from crl_autograder import delegation, probes, registry, wire  # noqa: F401
+
+    names = ("scipy.special", "scipy.optimize", "scipy.integrate", "gridworlds", "scaffolding.training")
+    for name in names + ("scaffolding.loops", "scaffolding.td", "scaffolding.observation_critic"):
+        try:
+            __import__(name)
+        except ImportError:  # a plugin used outside the course layout
+            pass
+
+
+def _fork_server(control_fd: int) -> None:
+    """Serve fork requests from the grader on ``control_fd`` (a ``SOCK_SEQPACKET`` socket): each request is a JSON
+    message with four file descriptors (request pipe, response pipe, status pipe, log file). The server forks a
+    keeper, answers ``{"pid": ...}``, and when the keeper ends writes its wait status (4 bytes) to the status pipe.
+    It ends when the grader closes the socket (or dies: the death signal the grader armed)."""
+    import select
+    import socket
+    import tempfile
+
+    from crl_autograder import confine
+
+    control = socket.socket(fileno=control_fd)
+    wake_r, wake_w = os.pipe()
+    os.set_blocking(wake_r, False)
+    os.set_blocking(wake_w, False)
+    signal.set_wakeup_fd(wake_w)
+    signal.signal(signal.SIGCHLD, lambda _signum, _frame: None)
+    status_fds: dict[int, int] = {}  # keeper pid -> the write end of its status pipe
+    server_pid = os.getpid()
+    control.sendall(json.dumps({"ready": True}).encode())
+    while True:
+        readable, _, _ = select.select([control, wake_r], [], [])
+        if wake_r in readable:
+            try:
+                while os.read(wake_r, 4096):
+                    pass
+            except BlockingIOError:
+                pass
+        while status_fds:  # report every keeper that ended
+            try:
+                pid, status = os.waitpid(-1, os.WNOHANG)
+            except ChildProcessError:
+                break
+            if pid == 0:
+                break
+            fd = status_fds.pop(pid, None)
+            if fd is not None:
+                try:
+                    os.write(fd, struct.pack(">i", status))
+                except OSError:
+                    pass
+                os.close(fd)
+        if control not in readable:
+            continue
+        message, fds, _flags, _addr = socket.recv_fds(control, 1 << 16, 4)
+        if not message:  # the grader closed its end: the keepers' death signal takes their trees down
+            os._exit(0)
+        if len(fds) != 4:
+            for fd in fds:
+                os.close(fd)
+            control.sendall(json.dumps({"error": f"expected 4 file descriptors, got {len(fds)}"}).encode())
+            continue
+        request = json.loads(message)
+        req_r, resp_w, status_w, log_fd = fds
+        sys.stdout.flush(), sys.stderr.flush()
+        pid = os.fork()
+        if pid == 0:  # the keeper: nothing of the server's may stay reachable from here
+            try:
+                signal.set_wakeup_fd(-1)
+                signal.signal(signal.SIGCHLD, signal.SIG_DFL)
+                for fd in (wake_r, wake_w, status_w, *status_fds.values()):
+                    os.close(fd)
+                control.close()
+                os.setsid()
+                confine.prctl(confine.PR_SET_PDEATHSIG, signal.SIGTERM)
+                if os.getppid() != server_pid:  # the server died before the death signal was armed
+                    os._exit(1)
+                cpu = int(request["cpu_seconds"])  # the server itself has no CPU limit: its preload is not counted
+                resource.setrlimit(resource.RLIMIT_CPU, (cpu, cpu + 5))
+                null = os.open(os.devnull, os.O_RDONLY)
+                os.dup2(null, 0)
+                os.dup2(log_fd, 1)
+                os.dup2(log_fd, 2)
+                os.close(null)
+                os.close(log_fd)
+                os.chdir(request["home"])
+                os.environ.clear()
+                os.environ.update(request["env"])
+                tempfile.tempdir = None
+                keep(request["submission_dir"], request["module"], req_r, resp_w, request["settings"])
+            finally:
+                os._exit(1)
+        for fd in (req_r, resp_w, log_fd):
+            os.close(fd)
+        status_fds[pid] = status_w
+        control.sendall(json.dumps({"pid": pid}).encode())
+
+
+def main() -> None:
+    if sys.argv[1] == "--fork-server":
+        _grader_path(json.loads(sys.argv[3]))
+        _preload_for_forks()
+        _fork_server(int(sys.argv[2]))
+        return
+    submission_dir, module_name, req_fd, resp_fd = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
+    settings = json.loads(sys.argv[5]) if len(sys.argv) > 5 else {"home": os.getcwd()}
+    _grader_path(settings)
+    keep(submission_dir, module_name, req_fd, resp_fd, settings)
 
 
 if __name__ == "__main__":

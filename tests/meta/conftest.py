@@ -25,3 +25,25 @@ def pytest_collection_finish(session: pytest.Session) -> None:
         import meta_harness
 
         meta_harness.prefetch(planned)
+
+
+def pytest_terminal_summary(terminalreporter, exitstatus, config) -> None:
+    """The gradings' own times (the slowest ten, and the sum per question set), so that a slow meta suite shows
+    where its time goes; with ``CRL_META_TIMINGS=<path>`` also all of them as JSON."""
+    import json
+    import os
+    import sys
+
+    harness = sys.modules.get("meta_harness")
+    if harness is None:
+        return
+    rows = harness.timings()
+    if not rows:
+        return
+    total = sum(r["seconds"] for r in rows)
+    terminalreporter.section(f"meta gradings: {len(rows)}, {total:.0f} s in all")
+    for r in sorted(rows, key=lambda r: -r["seconds"])[:10]:
+        terminalreporter.write_line(f"{r['seconds']:7.1f} s  {r['impl']}  {','.join(r['questions']) or 'all'}")
+    if os.environ.get("CRL_META_TIMINGS"):
+        with open(os.environ["CRL_META_TIMINGS"], "w") as f:
+            json.dump(rows, f, indent=1)

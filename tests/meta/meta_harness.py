@@ -388,6 +388,24 @@ def grade_many(gradings: list[Grading]) -> list[dict]:
     return [graded(g) for g in gradings]
 
 
+def timings() -> list[dict]:
+    """Every finished grading of this run: its submission (folder name), questions and seconds."""
+    rows = []
+    for g, s in list(_SLOTS.items()):
+        done = s.directory / "done.json"
+        if s.done.is_set() and done.exists():
+            seconds = json.loads(done.read_text())["seconds"]
+            rows.append(
+                {
+                    "impl": Path(g.impl).name + (f"#{g.tag}" if g.tag else ""),
+                    "questions": list(g.questions),
+                    "fresh": g.fresh,
+                    "seconds": round(seconds, 2),
+                }
+            )
+    return rows
+
+
 def _read(slot: _Slot) -> dict:
     done = json.loads((slot.directory / "done.json").read_text())
     log = (slot.directory / "log.txt").read_text(errors="replace") if (slot.directory / "log.txt").exists() else ""
