@@ -24,6 +24,7 @@ value itself. This file only has to keep the student's output apart from the pro
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import resource
@@ -386,18 +387,37 @@ def keep(submission_dir: str, module_name: str, req_fd: int, resp_fd: int, setti
 
 # -- the fork server: one preloaded parent per submission, which forks a keeper per module ---------------------------
 def _preload_for_forks() -> None:
-    """What every keeper would import anyway, imported once in the fork server (trusted code, before any student
-    code exists in any process): numpy, torch where installed, and the grader's probes with the given code they run.
-    ``import torch`` alone costs 1.5-2.5 s per process on a 2-core machine; a fork shares it."""
+    """What every keeper imports, imported once in the fork server (trusted code; no student code exists in any
+    process yet): numpy, the grader's probes and gridworlds. Heavier libraries follow per module
+    (``_preload_for_module``)."""
     import numpy  # noqa: F401
 
+    from crl_autograder import delegation, probes, registry, wire  # noqa: F401
+
+    with contextlib.suppress(ImportError):  # a plugin used outside the course layout
+        import gridworlds  # noqa: F401
+
+
+def _preload_for_module(submission_dir: str, module_name: str) -> None:
+    """Before the server forks a keeper for ``module_name``: torch (with one warm-up step) and the given code built
+    on it where the student's file mentions torch, scipy's solvers where it mentions scipy. Each is imported once
+    per server, so a module that needs none of them starts as fast as before the server existed."""
     try:
-        import torch
-    except ImportError:
-        torch = None
-    if torch is not None:
-        # The first optimiser step imports torch._dynamo and sympy (about 800 modules): 0.5 s alone, but 4-5 s inside
-        # a student's call, where the delegation guard traces every line. One tiny step here, with torch's global
+        with open(os.path.join(submission_dir, module_name + ".py"), errors="replace") as f:
+            text = f.read(1_000_000)
+    except OSError:
+        return
+    if "scipy" in text:
+        for name in ("scipy.special", "scipy.optimize", "scipy.integrate"):
+            with contextlib.suppress(ImportError):
+                __import__(name)
+    if "torch" in text and "torch" not in sys.modules:
+        try:
+            import torch
+        except ImportError:
+            return
+        # The first optimiser step imports torch._dynamo and sympy (about 800 modules): 0.5 s here, but 4-5 s inside
+        # a student's call, where the delegation guard traces every call. One tiny step, with torch's global
         # generator put back, so that a keeper starts from the state a fresh interpreter has.
         state = torch.random.get_rng_state()
         layer = torch.nn.Linear(2, 1)
@@ -405,14 +425,9 @@ def _preload_for_forks() -> None:
         layer(torch.zeros(1, 2)).sum().backward()
         optimiser.step()
         torch.random.set_rng_state(state)
-    from crl_autograder import delegation, probes, registry, wire  # noqa: F401
-
-    names = ("scipy.special", "scipy.optimize", "scipy.integrate", "gridworlds", "scaffolding.training")
-    for name in names + ("scaffolding.loops", "scaffolding.td", "scaffolding.observation_critic"):
-        try:
-            __import__(name)
-        except ImportError:  # a plugin used outside the course layout
-            pass
+        for name in ("scaffolding.training", "scaffolding.loops", "scaffolding.td", "scaffolding.observation_critic"):
+            with contextlib.suppress(ImportError):
+                __import__(name)
 
 
 def _fork_server(control_fd: int) -> None:
@@ -469,6 +484,7 @@ def _fork_server(control_fd: int) -> None:
             continue
         request = json.loads(message)
         req_r, resp_w, status_w, log_fd = fds
+        _preload_for_module(request["submission_dir"], request["module"])
         sys.stdout.flush(), sys.stderr.flush()
         pid = os.fork()
         if pid == 0:  # the keeper: nothing of the server's may stay reachable from here
