@@ -111,6 +111,7 @@ def marker_lines() -> tuple[str, ...]:
         "points(n): points a graded test is worth (tests/questions only)",
         f"question(q): the question a graded test belongs to (an id of crl_autograder.registry: {ids})",
         "hidden: a hidden graded test, left out of the student release",
+        "trains: a graded test that trains a critic (seconds, not milliseconds): runs after every quick check",
         "meta: a test of the grader itself (not graded; deselect with -m 'not meta')",
     )
 
@@ -197,6 +198,10 @@ def pytest_collection_modifyitems(session: pytest.Session, config: pytest.Config
     problems += _points_against_registry(st.tests.values())
     if problems:
         raise pytest.UsageError("malformed graded tests:\n" + "\n".join(problems))
+    # The trainings run last (a stable sort: otherwise collection order), so that a wrong formula is reported within
+    # seconds and a run stopped early (``--maxfail``, the meta-tests' catalogued mistakes) skips the slow part.
+    # results.json keeps the collection order and numbers.
+    items.sort(key=lambda item: item.get_closest_marker("trains") is not None)
     # Deselected tests (e.g. by -k) are dropped after this hook; keep only the ones that will run.
 
 

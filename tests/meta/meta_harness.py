@@ -149,6 +149,9 @@ class Grading:
     fresh: bool = False
     timeout: float = 300
     tag: str = ""
+    #: Stop the session after the first failing test whose feedback contains this phrase (case-insensitive): a
+    #: catalogued mistake need not run its question's trainings once a quick check has named the cause.
+    stop_when: str = ""
 
     def args(self, json_path: str) -> list[str]:
         args = ["tests/questions", f"--impl={submission_path(self.impl)}", f"--gradescope-json={json_path}"]
@@ -185,6 +188,20 @@ with open(os.devnull, "w") as null:
     finally:
         sys.stdout.flush(), sys.stderr.flush()
         os.dup2(fd1, 1), os.dup2(fd2, 2)
+
+
+class StopWhen:  # ends the session after the first failing test whose feedback (report text) has the phrase
+
+    def __init__(self, phrase):
+        self.phrase = phrase.lower()
+
+    @pytest.hookimpl(trylast=True)
+    def pytest_runtest_logreport(self, report):
+        if report.failed and self.phrase in str(report.longrepr).lower():
+            self.session.shouldstop = "a failing test named the cause: " + self.phrase
+
+    def pytest_sessionstart(self, session):
+        self.session = session
 
 
 def free_lane():
@@ -235,7 +252,8 @@ while pending or running:
             log = os.open(job["log"], os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
             os.dup2(log, 1), os.dup2(log, 2)
             os.environ.update(job["env"])
-            code = pytest.main(job["args"])
+            plugins = [StopWhen(job["stop_when"])] if job.get("stop_when") else []
+            code = pytest.main(job["args"], plugins=plugins)
         except BaseException as err:
             print("driver child failed:", repr(err), flush=True)
         finally:
@@ -286,6 +304,7 @@ def _drive(gradings: list[Grading], slots: list[_Slot]) -> None:
                 "log": str(s.directory / "log.txt"),
                 "done": str(s.directory / "done.json"),
                 "timeout": g.timeout,
+                "stop_when": g.stop_when,
             }
             for g, s in zip(gradings, slots, strict=True)
         ],

@@ -35,8 +35,20 @@ def built(mutant_id: str) -> str:
     return build(BY_ID[mutant_id], str(RUN_DIR / "submissions" / mutant_id))
 
 
+CATALOGUE_IDS = {m.id for m in CATALOGUE}
+
+
 def of_mutant(mutant_id: str, questions: tuple[str, ...] | None = None, tag: str = "") -> Grading:
-    return Grading(impl=built(mutant_id), questions=questions or (BY_ID[mutant_id].question,), tag=tag)
+    """A catalogued mistake on its own question is graded until a failing test names its cause (the graded suite
+    runs its trainings last, so most stop within seconds); if none does, to the end, and the test below fails. The
+    alternatives and every other grading run to the end."""
+    stop = BY_ID[mutant_id].cause if questions is None and mutant_id in CATALOGUE_IDS else ""
+    return Grading(impl=built(mutant_id), questions=questions or (BY_ID[mutant_id].question,), tag=tag, stop_when=stop)
+
+
+def ran_and_failed(res: dict) -> list[dict]:
+    """The tests that ran and failed (a grading stopped early lists the others as not run)."""
+    return [t for t in res["tests"] if t["status"] == "failed" and not t["output"].startswith("not run")]
 
 
 @functools.cache
@@ -112,7 +124,8 @@ def test_meta_catalogued_mistake_loses_points_on_its_question(mutant):
     score, full = res["_per_question"][mutant.question]
     assert full == QUESTION_POINTS[mutant.question]
     assert score < full, f"{mutant.id} ({mutant.description}) kept all {full} points"
-    lost = [t for t in res["tests"] if t["status"] == "failed"]
+    lost = ran_and_failed(res)
+    assert lost, f"{mutant.id}: no test ran and failed"
     for t in lost:
         assert "Checked:" in t["output"] or "raised" in t["output"] or "your module" in t["output"], t["output"]
         assert "Internal grader error" not in t["output"], t["output"]

@@ -440,18 +440,21 @@ def check_training(student, parametrisation: str) -> None:
 
 
 @pytest.mark.points(1)
+@pytest.mark.trains
 def test_q3_train_mlp_learns_log_ratio(student):
     """Training the mlp critic with binary NCE recovers log R (correlation, offset, excess loss)."""
     check_training(student, "mlp")
 
 
 @pytest.mark.points(1)
+@pytest.mark.trains
 def test_q3_train_inner_product_learns_log_ratio(student):
     """Training the inner_product critic recovers log R."""
     check_training(student, "inner_product")
 
 
 @pytest.mark.points(1)
+@pytest.mark.trains
 def test_q3_train_l2_learns_log_ratio(student):
     """Training the l2 critic (with its bias b) recovers log R."""
     check_training(student, "l2")

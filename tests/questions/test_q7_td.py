@@ -463,6 +463,7 @@ def test_q7_sr_td_update_leaves_its_input_unchanged(student):
 
 # -- exact checks: off-policy evaluation, optimal control, stitching ---------------------------------------------------
 @pytest.mark.points(1.5)
+@pytest.mark.trains
 def test_q7_off_policy_evaluation_learns_the_target_policy(student):
     """Uniform data, a fixed target policy (mostly right): the TD logits match log(M^target / q), not the data's."""
     env, P, pi_data, d = open_problem()
@@ -496,6 +497,7 @@ def weighted_error(f: np.ndarray, want: np.ndarray, weights: np.ndarray) -> floa
 
 
 @pytest.mark.points(1)
+@pytest.mark.trains
 def test_q7_optimal_control_learns_the_optimal_ratio(student):
     """Greedy next actions: the logits match log(Q* / q) and the greedy policy reaches goals like the optimal one."""
     env, P, pi_data, d = open_problem(1)
@@ -521,6 +523,7 @@ def test_q7_optimal_control_learns_the_optimal_ratio(student):
 
 
 @pytest.mark.points(1)
+@pytest.mark.trains
 def test_q7_stitching_reaches_cross_corridor_goals(student):
     """Two corridor families that meet at one cell: the TD critic's greedy policy reaches the cross-corridor goals."""
     env, P, d, cross = cross_problem()

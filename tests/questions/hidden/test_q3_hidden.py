@@ -48,6 +48,7 @@ UNDERSTANDING_CASES: dict[str, list[tuple]] = {
 
 
 @pytest.mark.points(1)
+@pytest.mark.trains
 def test_q3_training_is_deterministic(student):
     """train_critic with the same dataset and seed twice gives the same logit table."""
     train = _visible_q3().train

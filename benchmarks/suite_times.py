@@ -1,0 +1,111 @@
+"""How long people wait for the test suites: the README's test command, the graded suite, ``crl-grade`` on one
+submission and (with ``--meta``) the grader's meta-tests, each from a fresh process, with the sandbox's fork server
+on and off (``CRL_GRADER_FORK_SERVER``).
+
+    python benchmarks/suite_times.py [--repeats 2] [--meta] [--out benchmarks/results/suite_times.json]
+
+The runs interleave (repeat ``r`` runs every command once, fork server off then on), so that a shared machine's load
+hits both alike. Recorded per run: the wall time, the load average before and after; and the machine (cores,
+memory, CPU model, Python, torch). The issue's targets (issue 21: ``pytest`` 30 s, one ``crl-grade`` 20 s; issue 20:
+meta-tests 4 min) are wall times on a quiet two-core machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+OUT = ROOT / "benchmarks" / "results" / "suite_times.json"
+
+
+def commands(scratch: str, meta: bool) -> dict[str, list[str]]:
+    py = sys.executable
+    out = {
+        "pytest --impl=solutions (README)": [py, "-m", "pytest", "--impl=solutions", "-q", "-p", "no:cacheprovider"],
+        "graded suite (pytest tests/questions)": [
+            py, "-m", "pytest", "tests/questions", "--impl=solutions", "-q", "-p", "no:cacheprovider",
+        ],  # fmt: skip
+        "crl-grade solutions (one submission)": [
+            str(Path(py).with_name("crl-grade")), "solutions", "--json", os.path.join(scratch, "one.json"),
+        ],  # fmt: skip
+    }
+    if meta:
+        out["meta-tests (pytest -m meta)"] = [
+            py, "-m", "pytest", "--impl=solutions", "-m", "meta", "-q", "-p", "no:cacheprovider",
+        ]  # fmt: skip
+    return out
+
+
+def machine() -> dict:
+    import torch
+
+    with open("/proc/meminfo") as f:
+        mem_kb = int(f.readline().split()[1])
+    model = ""
+    with open("/proc/cpuinfo") as f:
+        for line in f:
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    return {
+        "cores": os.cpu_count(),
+        "memory_gib": round(mem_kb / 2**20, 1),
+        "cpu": model,
+        "python": platform.python_version(),
+        "torch": torch.__version__,
+        "platform": platform.platform(),
+    }
+
+
+def timed(cmd: list[str], fork_server: bool) -> dict:
+    env = dict(os.environ, CRL_GRADER_FORK_SERVER="1" if fork_server else "0", PYTHONDONTWRITEBYTECODE="1")
+    load_before = os.getloadavg()[0]
+    start = time.perf_counter()
+    done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, env=env)
+    wall = time.perf_counter() - start
+    if done.returncode != 0:
+        raise SystemExit(f"{' '.join(cmd)} failed ({done.returncode}):\n{done.stdout[-3000:]}{done.stderr[-2000:]}")
+    return {
+        "wall_seconds": round(wall, 1),
+        "load_average_before": round(load_before, 2),
+        "load_average_after": round(os.getloadavg()[0], 2),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--repeats", type=int, default=2)
+    parser.add_argument("--meta", action="store_true", help="also the meta-tests (about 10 minutes per run)")
+    parser.add_argument("--out", type=Path, default=OUT)
+    args = parser.parse_args()
+    scratch = tempfile.mkdtemp(prefix="suite-times-")
+    runs: dict[str, dict[str, list[dict]]] = {}
+    for _ in range(args.repeats):
+        for name, cmd in commands(scratch, args.meta).items():
+            for fork_server in (False, True):
+                key = "fork server" if fork_server else "exec"
+                row = timed(cmd, fork_server)
+                runs.setdefault(name, {}).setdefault(key, []).append(row)
+                print(f"{name:42s} {key:12s} {row['wall_seconds']:7.1f} s (load {row['load_average_before']})")
+    summary = {
+        name: {key: [min(r["wall_seconds"] for r in rows), max(r["wall_seconds"] for r in rows)]
+               for key, rows in by.items()}
+        for name, by in runs.items()
+    }  # fmt: skip
+    report = {"machine": machine(), "when": time.strftime("%Y-%m-%d %H:%M %Z"), "runs": runs,
+              "wall_range_seconds": summary}  # fmt: skip
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(report, indent=1) + "\n")
+    print(json.dumps(summary, indent=1))
+
+
+if __name__ == "__main__":
+    main()
