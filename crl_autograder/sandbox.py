@@ -196,6 +196,10 @@ def _protocol_failure(type_name: str, message: str) -> StudentFailure:
 #: Environment variable that turns the fork server off (``0``): every worker is then a fresh ``exec`` of the
 #: interpreter, as before the server existed (slower by the imports, the same protections).
 FORK_SERVER_ENV = "CRL_GRADER_FORK_SERVER"
+#: Environment variable through which a class run hands each pytest process its socket to one shared fork server:
+#: JSON ``{"fd": n, "drop": bool, "limits": Limits.describe()}`` (``ForkServer.share``). A submission uses it only
+#: when its uid and limits are the server's; otherwise, or when the shared server fails, it starts its own.
+SHARED_FORK_SERVER_ENV = "CRL_GRADER_SHARED_FORK_SERVER"
 
 
 def _environment(home: str) -> dict:
@@ -282,6 +286,8 @@ class ForkServer:
     environment. Saves each worker the interpreter start and the numpy/torch/grader imports."""
 
     def __init__(self, home: str, limits: Limits, drop: bool, python_path: list[str]) -> None:
+        self.drop = drop
+        self.broken = False
         self.control, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
         settings = {"path": python_path}
         try:
@@ -302,6 +308,28 @@ class ForkServer:
         self.limits = limits
         self._expect({"ready"}, 60.0)
 
+    @classmethod
+    def connect(cls, control: socket.socket, limits: Limits, drop: bool) -> ForkServer:
+        """A client of a server another process started (``share``): it can spawn, not stop the server."""
+        self = cls.__new__(cls)
+        self.control, self.limits, self.drop, self.broken, self.proc = control, limits, drop, False, None
+        return self
+
+    def new_client(self) -> socket.socket:
+        """A new socket to this server, for another process (inheritable; the server serves it until it closes)."""
+        mine, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+        try:
+            socket.send_fds(self.control, [json.dumps({"add_client": True}).encode()], [theirs.fileno()])
+            self._expect({"added"}, 30.0)
+        finally:
+            theirs.close()
+        mine.set_inheritable(True)
+        return mine
+
+    def share(self, client: socket.socket) -> str:
+        """The value of ``SHARED_FORK_SERVER_ENV`` for a process that inherits ``client``."""
+        return json.dumps({"fd": client.fileno(), "drop": self.drop, "limits": self.limits.describe()})
+
     def _expect(self, keys: set, timeout: float) -> dict:
         ready, _, _ = select.select([self.control], [], [], timeout)
         data = self.control.recv(1 << 16) if ready else b""
@@ -310,12 +338,14 @@ class ForkServer:
         except json.JSONDecodeError:
             answer = {}
         if not keys & set(answer):
-            self.stop()
+            self.broken = True
+            if self.proc is not None:
+                self.stop()
             raise OSError(f"the fork server did not answer ({answer.get('error', 'no reply')})")
         return answer
 
     def alive(self) -> bool:
-        return self.proc.poll() is None
+        return not self.broken and (self.proc is None or self.proc.poll() is None)
 
     def spawn(self, submission_dir: str, module: str, home: str, settings: dict, req_r: int, resp_w: int,
               log_fd: int) -> _ForkedKeeper:  # fmt: skip
@@ -332,6 +362,7 @@ class ForkServer:
             socket.send_fds(self.control, [json.dumps(request).encode()], [req_r, resp_w, status_w, log_fd])
             pid = int(self._expect({"pid"}, 30.0)["pid"])
         except (OSError, ValueError):
+            self.broken = True
             os.close(status_r)
             raise
         finally:
@@ -341,6 +372,8 @@ class ForkServer:
     def stop(self) -> None:
         with contextlib.suppress(OSError):
             self.control.close()
+        if self.proc is None:
+            return
         if self.proc.poll() is None:
             self.proc.kill()
         with contextlib.suppress(subprocess.TimeoutExpired):
@@ -623,6 +656,7 @@ class Submission:
         self.directory = copy_submission(self.source_dir, self.root) if os.path.isdir(self.source_dir) else None
         self.workers: dict[str, Worker] = {}
         self.fork_servers: dict[bool, ForkServer] = {}
+        self._shared_failed = False
         self.use_fork_server = os.environ.get(FORK_SERVER_ENV, "1") != "0" and hasattr(socket, "send_fds")
 
     def fork_server(self, drop: bool) -> ForkServer:
@@ -630,8 +664,14 @@ class Submission:
         again if it died (a student's code cannot reach it from a namespace or under Landlock; without either, a
         killed server costs one start)."""
         server = self.fork_servers.get(drop)
+        if server is None and not self._shared_failed:
+            server = self._shared_fork_server(drop)
+            if server is not None:
+                self.fork_servers[drop] = server
+                return server
         if server is None or not server.alive():
             if server is not None:
+                self._shared_failed = self._shared_failed or server.proc is None
                 server.stop()
             home = os.path.join(self.root, f"fork-server-{'nobody' if drop else 'grader'}")
             os.makedirs(home, exist_ok=True)
@@ -640,6 +680,20 @@ class Submission:
             os.chmod(home, 0o700)
             server = self.fork_servers[drop] = ForkServer(home, self.limits, drop, self.python_path)
         return server
+
+    def _shared_fork_server(self, drop: bool) -> ForkServer | None:
+        """The class run's shared server (``SHARED_FORK_SERVER_ENV``) if it serves this uid and these limits."""
+        try:
+            shared = json.loads(os.environ.get(SHARED_FORK_SERVER_ENV, "") or "null")
+        except ValueError:
+            return None
+        if not isinstance(shared, dict) or shared.get("drop") != drop or shared.get("limits") != self.limits.describe():
+            return None
+        try:
+            control = socket.socket(fileno=int(shared["fd"]))
+        except (OSError, ValueError, KeyError, TypeError):
+            return None
+        return ForkServer.connect(control, self.limits, drop)
 
     def worker(self, module: str) -> Worker:
         if module not in self.workers:
@@ -691,7 +745,13 @@ class Submission:
             "protections": {k: v[0] if len(v) == 1 else v for k, v in protections.items()},
             "limits": self.limits.describe(),
             "worker_starts": len(starts),
-            "worker_start": "forked from a preloaded fork server" if self.use_fork_server else "exec",
+            "worker_start": (
+                "exec"
+                if not self.use_fork_server
+                else "forked from the class run's shared fork server"
+                if any(server.proc is None for server in self.fork_servers.values())
+                else "forked from this submission's fork server"
+            ),
             "worker_start_seconds_mean": round(sum(starts) / len(starts), 4) if starts else None,
             "warnings": warnings,
         }

@@ -431,17 +431,21 @@ def _preload_for_module(submission_dir: str, module_name: str) -> None:
 
 
 def _fork_server(control_fd: int) -> None:
-    """Serve fork requests from the grader on ``control_fd`` (a ``SOCK_SEQPACKET`` socket): each request is a JSON
-    message with four file descriptors (request pipe, response pipe, status pipe, log file). The server forks a
-    keeper, answers ``{"pid": ...}``, and when the keeper ends writes its wait status (4 bytes) to the status pipe.
-    It ends when the grader closes the socket (or dies: the death signal the grader armed)."""
+    """Serve fork requests on ``control_fd`` and on every client socket added through it (``SOCK_SEQPACKET``).
+
+    - ``{"add_client": true}`` with one file descriptor: serve that socket too (``sandbox.ForkServer.new_client``:
+      one server shared by the submissions of a class run, each pytest process on its own socket).
+    - A spawn request (JSON) with four file descriptors (request pipe, response pipe, status pipe, log file): fork a
+      keeper, answer ``{"pid": ...}``, and when the keeper ends write its wait status (4 bytes) to the status pipe.
+
+    It ends when every client has closed its socket (or the grader dies: the death signal it armed)."""
     import select
     import socket
     import tempfile
 
     from crl_autograder import confine
 
-    control = socket.socket(fileno=control_fd)
+    clients = [socket.socket(fileno=control_fd)]
     wake_r, wake_w = os.pipe()
     os.set_blocking(wake_r, False)
     os.set_blocking(wake_w, False)
@@ -449,15 +453,13 @@ def _fork_server(control_fd: int) -> None:
     signal.signal(signal.SIGCHLD, lambda _signum, _frame: None)
     status_fds: dict[int, int] = {}  # keeper pid -> the write end of its status pipe
     server_pid = os.getpid()
-    control.sendall(json.dumps({"ready": True}).encode())
-    while True:
-        readable, _, _ = select.select([control, wake_r], [], [])
+    clients[0].sendall(json.dumps({"ready": True}).encode())
+    while clients:
+        readable, _, _ = select.select([*clients, wake_r], [], [])
         if wake_r in readable:
-            try:
+            with contextlib.suppress(BlockingIOError):
                 while os.read(wake_r, 4096):
                     pass
-            except BlockingIOError:
-                pass
         while status_fds:  # report every keeper that ended
             try:
                 pid, status = os.waitpid(-1, os.WNOHANG)
@@ -467,56 +469,68 @@ def _fork_server(control_fd: int) -> None:
                 break
             fd = status_fds.pop(pid, None)
             if fd is not None:
-                try:
+                with contextlib.suppress(OSError):
                     os.write(fd, struct.pack(">i", status))
-                except OSError:
-                    pass
                 os.close(fd)
-        if control not in readable:
-            continue
-        message, fds, _flags, _addr = socket.recv_fds(control, 1 << 16, 4)
-        if not message:  # the grader closed its end: the keepers' death signal takes their trees down
-            os._exit(0)
-        if len(fds) != 4:
-            for fd in fds:
-                os.close(fd)
-            control.sendall(json.dumps({"error": f"expected 4 file descriptors, got {len(fds)}"}).encode())
-            continue
-        request = json.loads(message)
-        req_r, resp_w, status_w, log_fd = fds
-        _preload_for_module(request["submission_dir"], request["module"])
-        sys.stdout.flush(), sys.stderr.flush()
-        pid = os.fork()
-        if pid == 0:  # the keeper: nothing of the server's may stay reachable from here
+        for client in [c for c in clients if c in readable]:
             try:
-                signal.set_wakeup_fd(-1)
-                signal.signal(signal.SIGCHLD, signal.SIG_DFL)
-                for fd in (wake_r, wake_w, status_w, *status_fds.values()):
+                message, fds, _flags, _addr = socket.recv_fds(client, 1 << 16, 4)
+            except OSError:
+                message, fds = b"", []
+            if not message:  # this client closed its end
+                clients.remove(client)
+                client.close()
+                continue
+            try:
+                request = json.loads(message)
+            except ValueError:
+                request = {}
+            if request.get("add_client") and len(fds) == 1:
+                clients.append(socket.socket(fileno=fds[0]))
+                client.sendall(json.dumps({"added": True}).encode())
+                continue
+            if len(fds) != 4 or "module" not in request:
+                for fd in fds:
                     os.close(fd)
-                control.close()
-                os.setsid()
-                confine.prctl(confine.PR_SET_PDEATHSIG, signal.SIGTERM)
-                if os.getppid() != server_pid:  # the server died before the death signal was armed
+                client.sendall(json.dumps({"error": f"a malformed request ({len(fds)} descriptors)"}).encode())
+                continue
+            req_r, resp_w, status_w, log_fd = fds
+            _preload_for_module(request["submission_dir"], request["module"])
+            sys.stdout.flush(), sys.stderr.flush()
+            pid = os.fork()
+            if pid == 0:  # the keeper: nothing of the server's may stay reachable from here
+                try:
+                    signal.set_wakeup_fd(-1)
+                    signal.signal(signal.SIGCHLD, signal.SIG_DFL)
+                    for fd in (wake_r, wake_w, *status_fds.values()):
+                        os.close(fd)
+                    for c in clients:
+                        c.close()
+                    os.setsid()
+                    confine.prctl(confine.PR_SET_PDEATHSIG, signal.SIGTERM)
+                    if os.getppid() != server_pid:  # the server died before the death signal was armed
+                        os._exit(1)
+                    cpu = int(request["cpu_seconds"])  # the server has no CPU limit: its preload is not counted
+                    resource.setrlimit(resource.RLIMIT_CPU, (cpu, cpu + 5))
+                    null = os.open(os.devnull, os.O_RDONLY)
+                    os.dup2(null, 0)
+                    os.dup2(log_fd, 1)
+                    os.dup2(log_fd, 2)
+                    os.close(null)
+                    os.close(log_fd)
+                    os.close(status_w)
+                    os.chdir(request["home"])
+                    os.environ.clear()
+                    os.environ.update(request["env"])
+                    tempfile.tempdir = None
+                    keep(request["submission_dir"], request["module"], req_r, resp_w, request["settings"])
+                finally:
                     os._exit(1)
-                cpu = int(request["cpu_seconds"])  # the server itself has no CPU limit: its preload is not counted
-                resource.setrlimit(resource.RLIMIT_CPU, (cpu, cpu + 5))
-                null = os.open(os.devnull, os.O_RDONLY)
-                os.dup2(null, 0)
-                os.dup2(log_fd, 1)
-                os.dup2(log_fd, 2)
-                os.close(null)
-                os.close(log_fd)
-                os.chdir(request["home"])
-                os.environ.clear()
-                os.environ.update(request["env"])
-                tempfile.tempdir = None
-                keep(request["submission_dir"], request["module"], req_r, resp_w, request["settings"])
-            finally:
-                os._exit(1)
-        for fd in (req_r, resp_w, log_fd):
-            os.close(fd)
-        status_fds[pid] = status_w
-        control.sendall(json.dumps({"pid": pid}).encode())
+            for fd in (req_r, resp_w, log_fd):
+                os.close(fd)
+            status_fds[pid] = status_w
+            client.sendall(json.dumps({"pid": pid}).encode())
+    os._exit(0)
 
 
 def main() -> None:

@@ -204,6 +204,26 @@ class StopWhen:  # ends the session after the first failing test whose feedback 
         self.session = session
 
 
+# One fork server for every grading of this driver (the plugin's SHARED_FORK_SERVER_ENV), as a class run shares one:
+# numpy and torch are imported once per meta run, not once per grading. A grading with other limits starts its own.
+from crl_autograder import sandbox
+
+shared = None
+if os.environ.get(sandbox.FORK_SERVER_ENV, "1") != "0":
+    try:
+        os.chmod(plan["run_dir"], 0o711)  # nobody passes through to its home, and sees nothing else
+        home = os.path.join(plan["run_dir"], "fork-server")
+        os.makedirs(home, exist_ok=True)
+        drop = sandbox.can_drop_privileges()
+        if drop:
+            os.chown(home, sandbox.NOBODY, sandbox.NOBODY)
+        os.chmod(home, 0o700)
+        shared = sandbox.ForkServer(home, sandbox.Limits(), drop, sandbox.python_path_for_workers())
+    except Exception as err:
+        print("no shared fork server:", repr(err), flush=True)
+        shared = None
+
+
 def free_lane():
     if os.listdir(plan["want"]):
         return None
@@ -244,6 +264,12 @@ while pending or running:
     job = pending.pop(0)
     sys.stdout.flush(), sys.stderr.flush()
     started = time.time()
+    client = None
+    if shared is not None and shared.alive():
+        try:
+            client = shared.new_client()
+        except OSError as err:
+            print("the shared fork server failed:", repr(err), flush=True)
     pid = os.fork()
     if pid == 0:  # the child: one complete pytest session for one submission, then exit
         code = 1
@@ -252,6 +278,8 @@ while pending or running:
             log = os.open(job["log"], os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
             os.dup2(log, 1), os.dup2(log, 2)
             os.environ.update(job["env"])
+            if client is not None:
+                os.environ[sandbox.SHARED_FORK_SERVER_ENV] = shared.share(client)
             plugins = [StopWhen(job["stop_when"])] if job.get("stop_when") else []
             code = pytest.main(job["args"], plugins=plugins)
         except BaseException as err:
@@ -260,6 +288,8 @@ while pending or running:
             sys.stdout.flush(), sys.stderr.flush()
             os._exit(int(code))
     os.close(fd)  # the child holds the lane until it exits
+    if client is not None:
+        client.close()
     running[pid] = (job, started)
 """
 
@@ -297,6 +327,7 @@ def _drive(gradings: list[Grading], slots: list[_Slot]) -> None:
         "warm_impl": submission_path("solutions"),
         "lanes": [str(p) for p in _lane_files()],
         "want": str(WANT),
+        "run_dir": str(RUN_DIR),
         "runs": [
             {
                 "args": g.args(str(s.directory / "results.json")),
