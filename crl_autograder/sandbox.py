@@ -34,6 +34,7 @@ import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -219,6 +220,11 @@ def _environment(home: str) -> dict:
     }
 
 
+def _server_limits(limits: Limits) -> dict:
+    """The limits a fork server's keepers inherit (all but the per-call timeout, which the grader keeps)."""
+    return {k: v for k, v in limits.describe().items() if k != "call_timeout_s"}
+
+
 class _ForkedKeeper:
     """A keeper forked by the fork server, with the part of ``subprocess.Popen``'s interface that ``Worker`` uses.
     It is the server's child, not ours: its wait status arrives on a pipe the server writes when it reaps it, and
@@ -285,14 +291,19 @@ class ForkServer:
     limits except CPU time; ``spawn`` gets a keeper forked from it, with the module's pipes, log, folder and
     environment. Saves each worker the interpreter start and the numpy/torch/grader imports."""
 
-    def __init__(self, home: str, limits: Limits, drop: bool, python_path: list[str]) -> None:
+    def __init__(self, home: str, limits: Limits, drop: bool, python_path: list[str], *, script: str = WORKER_SCRIPT,
+                 eager: bool = False) -> None:  # fmt: skip
+        """``script``: the ``worker.py`` to run (a class run passes its pristine copy's); ``eager``: import torch and
+        scipy at once rather than for the first module that mentions them, so that a shared server holds every
+        grader module in memory before any submission runs."""
         self.drop = drop
         self.broken = False
+        self.lock = threading.Lock()  # one request and its answer at a time (a class run's threads share a server)
         self.control, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
-        settings = {"path": python_path}
+        settings = {"path": python_path, "eager": eager}
         try:
             self.proc = subprocess.Popen(
-                [sys.executable, "-I", "-S", "-B", WORKER_SCRIPT, "--fork-server", str(theirs.fileno())]
+                [sys.executable, "-I", "-S", "-B", script, "--fork-server", str(theirs.fileno())]
                 + [json.dumps(settings)],
                 stdin=subprocess.DEVNULL,
                 stdout=subprocess.DEVNULL,
@@ -313,14 +324,16 @@ class ForkServer:
         """A client of a server another process started (``share``): it can spawn, not stop the server."""
         self = cls.__new__(cls)
         self.control, self.limits, self.drop, self.broken, self.proc = control, limits, drop, False, None
+        self.lock = threading.Lock()
         return self
 
     def new_client(self) -> socket.socket:
         """A new socket to this server, for another process (inheritable; the server serves it until it closes)."""
         mine, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
         try:
-            socket.send_fds(self.control, [json.dumps({"add_client": True}).encode()], [theirs.fileno()])
-            self._expect({"added"}, 30.0)
+            with self.lock:
+                socket.send_fds(self.control, [json.dumps({"add_client": True}).encode()], [theirs.fileno()])
+                self._expect({"added"}, 30.0)
         finally:
             theirs.close()
         mine.set_inheritable(True)
@@ -328,7 +341,7 @@ class ForkServer:
 
     def share(self, client: socket.socket) -> str:
         """The value of ``SHARED_FORK_SERVER_ENV`` for a process that inherits ``client``."""
-        return json.dumps({"fd": client.fileno(), "drop": self.drop, "limits": self.limits.describe()})
+        return json.dumps({"fd": client.fileno(), "drop": self.drop, "limits": _server_limits(self.limits)})
 
     def _expect(self, keys: set, timeout: float) -> dict:
         ready, _, _ = select.select([self.control], [], [], timeout)
@@ -359,8 +372,9 @@ class ForkServer:
             "cpu_seconds": self.limits.cpu_seconds,
         }
         try:
-            socket.send_fds(self.control, [json.dumps(request).encode()], [req_r, resp_w, status_w, log_fd])
-            pid = int(self._expect({"pid"}, 30.0)["pid"])
+            with self.lock:
+                socket.send_fds(self.control, [json.dumps(request).encode()], [req_r, resp_w, status_w, log_fd])
+                pid = int(self._expect({"pid"}, 60.0)["pid"])
         except (OSError, ValueError):
             self.broken = True
             os.close(status_r)
@@ -687,7 +701,11 @@ class Submission:
             shared = json.loads(os.environ.get(SHARED_FORK_SERVER_ENV, "") or "null")
         except ValueError:
             return None
-        if not isinstance(shared, dict) or shared.get("drop") != drop or shared.get("limits") != self.limits.describe():
+        if (
+            not isinstance(shared, dict)
+            or shared.get("drop") != drop
+            or shared.get("limits") != _server_limits(self.limits)
+        ):
             return None
         try:
             control = socket.socket(fileno=int(shared["fd"]))

@@ -398,6 +398,11 @@ def _preload_for_forks() -> None:
         import gridworlds  # noqa: F401
 
 
+def _preload_everything() -> None:
+    """A shared server's preload: torch (with its warm-up) and scipy now, before any submission runs."""
+    _preload_tiers("torch scipy")
+
+
 def _preload_for_module(submission_dir: str, module_name: str) -> None:
     """Before the server forks a keeper for ``module_name``: torch (with one warm-up step) and the given code built
     on it where the student's file mentions torch, scipy's solvers where it mentions scipy. Each is imported once
@@ -407,6 +412,10 @@ def _preload_for_module(submission_dir: str, module_name: str) -> None:
             text = f.read(1_000_000)
     except OSError:
         return
+    _preload_tiers(text)
+
+
+def _preload_tiers(text: str) -> None:
     if "scipy" in text:
         for name in ("scipy.special", "scipy.optimize", "scipy.integrate"):
             with contextlib.suppress(ImportError):
@@ -452,6 +461,7 @@ def _fork_server(control_fd: int) -> None:
     signal.set_wakeup_fd(wake_w)
     signal.signal(signal.SIGCHLD, lambda _signum, _frame: None)
     status_fds: dict[int, int] = {}  # keeper pid -> the write end of its status pipe
+    owners: dict[int, Any] = {}  # keeper pid -> the client that asked for it
     server_pid = os.getpid()
     clients[0].sendall(json.dumps({"ready": True}).encode())
     while clients:
@@ -467,6 +477,7 @@ def _fork_server(control_fd: int) -> None:
                 break
             if pid == 0:
                 break
+            owners.pop(pid, None)
             fd = status_fds.pop(pid, None)
             if fd is not None:
                 with contextlib.suppress(OSError):
@@ -477,7 +488,10 @@ def _fork_server(control_fd: int) -> None:
                 message, fds, _flags, _addr = socket.recv_fds(client, 1 << 16, 4)
             except OSError:
                 message, fds = b"", []
-            if not message:  # this client closed its end
+            if not message:  # this client closed its end (or died): its keepers end with it, as with their grader
+                for pid in [pid for pid, owner in owners.items() if owner is client]:
+                    with contextlib.suppress(OSError):
+                        os.kill(pid, signal.SIGTERM)
                 clients.remove(client)
                 client.close()
                 continue
@@ -529,14 +543,18 @@ def _fork_server(control_fd: int) -> None:
             for fd in (req_r, resp_w, log_fd):
                 os.close(fd)
             status_fds[pid] = status_w
+            owners[pid] = client
             client.sendall(json.dumps({"pid": pid}).encode())
     os._exit(0)
 
 
 def main() -> None:
     if sys.argv[1] == "--fork-server":
-        _grader_path(json.loads(sys.argv[3]))
+        settings = json.loads(sys.argv[3])
+        _grader_path(settings)
         _preload_for_forks()
+        if settings.get("eager"):
+            _preload_everything()
         _fork_server(int(sys.argv[2]))
         return
     submission_dir, module_name, req_fd, resp_fd = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])

@@ -41,7 +41,7 @@ import time
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
 
-from crl_autograder import QUESTION_MODULES, confine, integrity
+from crl_autograder import QUESTION_MODULES, confine, integrity, sandbox
 from crl_autograder.sandbox import CONFINE_ENV, CONFINE_MODES
 from crl_autograder.submission import MAX_SUBMISSION_FILE_BYTES, find_submissions, grader_tree
 
@@ -150,6 +150,28 @@ def _test_files(copy: Path, questions: list[str] | None) -> list[str]:
     return ["tests/questions"]
 
 
+def shared_fork_server(watch: Watch, work: Path) -> sandbox.ForkServer | None:
+    """One fork server for a class run (``sandbox.ForkServer``): started from its own pristine grader copy before
+    any submission runs, with torch and scipy imported at once, it forks every submission's workers, so numpy and
+    torch load once per run instead of once per submission. None where the fork server is off or fails to start
+    (each submission then starts its own)."""
+    if os.environ.get(sandbox.FORK_SERVER_ENV, "1") == "0":
+        return None
+    copy = watch.pristine_copy(work / "grader")
+    home = work / "home"
+    home.mkdir(parents=True, exist_ok=True)
+    drop = sandbox.can_drop_privileges()
+    try:
+        if drop:
+            os.chown(home, sandbox.NOBODY, sandbox.NOBODY)
+        os.chmod(home, 0o700)
+        script = str(copy / "crl_autograder" / "worker.py")
+        return sandbox.ForkServer(str(home), sandbox.Limits(), drop, watch.python_path, script=script, eager=True)
+    except OSError as err:
+        print(f"crl-grade: no shared fork server ({err}); every submission starts its own", file=sys.stderr)
+        return None
+
+
 def grade_one(
     directory: Path,
     json_path: Path,
@@ -161,6 +183,7 @@ def grade_one(
     questions: list[str] | None = None,
     wall_timeout: float = 1800,
     digest: str = "",
+    fork_server: sandbox.ForkServer | None = None,
 ) -> dict:
     """Grade one submission from its own pristine grader copy; write its results.json to ``json_path`` (a zero
     result if pytest itself failed) once finished, with what it changed in its copy, the digest of what was graded
@@ -181,13 +204,24 @@ def grade_one(
     # when this one was killed.
     env = dict(os.environ, OMP_NUM_THREADS="1", MKL_NUM_THREADS="1", MPLBACKEND="Agg", TMPDIR=str(work / "tmp"))
     env["MPLCONFIGDIR"] = str(work / "tmp")
+    client = None
+    if fork_server is not None and fork_server.alive():
+        try:
+            client = fork_server.new_client()
+            env[sandbox.SHARED_FORK_SERVER_ENV] = fork_server.share(client)
+        except OSError:  # the plugin starts the submission's own server
+            client = None
     try:
         proc = subprocess.run(
-            cmd, cwd=copy, capture_output=True, text=True, timeout=wall_timeout, env=env, preexec_fn=_end_with_us
-        )
+            cmd, cwd=copy, capture_output=True, text=True, timeout=wall_timeout, env=env, preexec_fn=_end_with_us,
+            pass_fds=(client.fileno(),) if client is not None else (),
+        )  # fmt: skip
         said = proc.stdout[-2000:] + proc.stderr[-2000:]
     except subprocess.TimeoutExpired:
         said = f"pytest did not finish within {wall_timeout:g} s"
+    finally:
+        if client is not None:
+            client.close()
     own = integrity.changes(watch.digest, integrity.snapshot({rel: copy / rel for rel in watch.parts}, True))
     shared = watch.check(name, "after")
     try:
@@ -300,14 +334,22 @@ def main(argv: list[str] | None = None) -> int:
     from tqdm.auto import tqdm
 
     bar = tqdm(total=len(todo), desc="grading", unit="submission", disable=args.no_progress or len(todo) < 2)
-    with ThreadPoolExecutor(max_workers=max(1, args.jobs)) as pool:
-        futures = {
-            pool.submit(grade_one, Path(path), out_dir / f"{name}.json", watch, name, digest=digest, **options): name
-            for name, path, digest in todo
-        }
-        for fut in as_completed(futures):
-            results[futures[fut]] = fut.result()
-            bar.update(1)
+    server = shared_fork_server(watch, out_dir / WORK_DIR / "fork-server") if len(todo) > 1 else None
+    try:
+        with ThreadPoolExecutor(max_workers=max(1, args.jobs)) as pool:
+            futures = {
+                pool.submit(
+                    grade_one, Path(path), out_dir / f"{name}.json", watch, name, digest=digest, fork_server=server,
+                    **options,
+                ): name
+                for name, path, digest in todo
+            }  # fmt: skip
+            for fut in as_completed(futures):
+                results[futures[fut]] = fut.result()
+                bar.update(1)
+    finally:
+        if server is not None:
+            server.stop()
     bar.close()
     shutil.rmtree(out_dir / WORK_DIR, ignore_errors=True)
 
