@@ -5,9 +5,10 @@ on and off (``CRL_GRADER_FORK_SERVER``).
     python benchmarks/suite_times.py [--repeats 2] [--meta] [--out benchmarks/results/suite_times.json]
 
 The runs interleave (repeat ``r`` runs every command once, fork server off then on), so that a shared machine's load
-hits both alike. Recorded per run: the wall time, the load average before and after; and the machine (cores,
-memory, CPU model, Python, torch). The issue's targets (issue 21: ``pytest`` 30 s, one ``crl-grade`` 20 s; issue 20:
-meta-tests 4 min) are wall times on a quiet two-core machine.
+hits both alike; the meta-tests run with the fork server only (without it they took 980 s on this machine). Recorded
+per run: the wall time and the load average before and after; and the machine (cores, memory, CPU model, Python,
+torch). The issues' targets (issue 21: ``pytest`` 30 s, one ``crl-grade`` 20 s; issue 20: meta-tests 4 min) are wall
+times on a quiet two-core machine.
 """
 
 from __future__ import annotations
@@ -31,10 +32,20 @@ def commands(scratch: str, meta: bool) -> dict[str, list[str]]:
     out = {
         "pytest --impl=solutions (README)": [py, "-m", "pytest", "--impl=solutions", "-q", "-p", "no:cacheprovider"],
         "graded suite (pytest tests/questions)": [
-            py, "-m", "pytest", "tests/questions", "--impl=solutions", "-q", "-p", "no:cacheprovider",
+            py,
+            "-m",
+            "pytest",
+            "tests/questions",
+            "--impl=solutions",
+            "-q",
+            "-p",
+            "no:cacheprovider",
         ],  # fmt: skip
         "crl-grade solutions (one submission)": [
-            str(Path(py).with_name("crl-grade")), "solutions", "--json", os.path.join(scratch, "one.json"),
+            str(Path(py).with_name("crl-grade")),
+            "solutions",
+            "--json",
+            os.path.join(scratch, "one.json"),
         ],  # fmt: skip
     }
     if meta:
@@ -90,7 +101,8 @@ def main() -> None:
     runs: dict[str, dict[str, list[dict]]] = {}
     for _ in range(args.repeats):
         for name, cmd in commands(scratch, args.meta).items():
-            for fork_server in (False, True):
+            modes = (True,) if name.startswith("meta") else (False, True)  # exec'd meta-tests: 16 min, measured once
+            for fork_server in modes:
                 key = "fork server" if fork_server else "exec"
                 row = timed(cmd, fork_server)
                 runs.setdefault(name, {}).setdefault(key, []).append(row)
