@@ -90,6 +90,15 @@ class StudentModule:
             pkg.__path__ = [self.directory]
             pkg.__package__ = PACKAGE
             sys.modules[PACKAGE] = pkg
+        from crl_autograder import registry
+
+        for question in registry.QUESTIONS:  # the earlier questions' modules the grader supplies for this one
+            if question.module == self.name:
+                for sibling, given in question.given_siblings.items():
+                    try:
+                        sys.modules[f"{PACKAGE}.{sibling}"] = importlib.import_module(given)
+                    except ImportError:  # the student release leaves it out: the student's own module serves
+                        pass
         try:
             self._module = importlib.import_module(f"{PACKAGE}.{self.name}")
         except BaseException as err:  # noqa: BLE001 - SyntaxError, SystemExit, anything at import time

@@ -32,6 +32,10 @@ class Question:
     #: (``crl_autograder/delegation.py``). Name the helper as ``gridworlds.exact.NAME`` (or its full dotted name).
     allowed_helpers: dict[str, tuple[str, ...]] = field(default_factory=dict, hash=False)
     extra_credit: bool = False  #: graded, but outside the course total
+    #: sibling modules the grader supplies while this question is graded (``{"sampling": "crl_autograder.given_q1"}``):
+    #: a part that reuses an earlier question's function gets the grader's reference-free one, so a wrong earlier
+    #: question costs only its own points
+    given_siblings: dict[str, str] = field(default_factory=dict, hash=False)
     minutes: int = 0  #: course staff's estimate of the working time for a student who knows RL (the handout)
 
     @property
@@ -158,6 +162,13 @@ QUESTIONS: tuple[Question, ...] = (
         "positives that avoid held-out goals, the optimum a critic extends to them, a map on which coordinates mislead",
         ("sample_pairs_avoiding", "held_out_log_ratio", "misleading_map"),
         understanding=("misleading_map",),
+        allowed_helpers={
+            "sample_pairs_avoiding": (
+                "crl_autograder.given_q1.sample_positive_pairs",
+                "crl_autograder.given_q1.sample_future_offsets",
+            )
+        },
+        given_siblings={"sampling": "crl_autograder.given_q1"},
         extra_credit=True,
         minutes=60,
     ),

@@ -108,6 +108,9 @@ def _copy_grader(dst: Path, hidden: bool) -> None:
     _copy(tests / "conftest.py", dst / "tests" / "conftest.py")
     _copy(tests / "problems.py", dst / "tests" / "problems.py")
     _copy(_src("crl_autograder"), dst / "crl_autograder")
+    if not hidden:  # the student tree
+        for rel in manifest.STUDENT_LEFT_OUT:
+            (dst / rel).unlink()
     ignore = shutil.ignore_patterns("__pycache__", "*.pyc", *(() if hidden else ("hidden",)))
     shutil.copytree(tests / "questions", dst / "tests" / "questions", ignore=ignore)
 

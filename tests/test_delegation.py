@@ -223,17 +223,51 @@ def test_a_call_at_import_time_is_refused(policy_submission):
 
 
 def test_every_allowed_helper_names_a_real_function_of_a_real_part():
+    """A helper is a function of ``gridworlds.exact`` or of a module the grader supplies to that question
+    (``given_siblings``)."""
+    import importlib
+
     from crl_autograder.registry import QUESTIONS
-    from gridworlds import exact
 
     for q in QUESTIONS:
+        allowed_modules = {"gridworlds.exact", *q.given_siblings.values()}
         for part, helpers in q.allowed_helpers.items():
             assert part in q.parts, f"{q.id}: allowed_helpers names {part!r}, which is not one of its parts"
             for helper in helpers:
                 module, _, name = helper.rpartition(".")
-                assert module == "gridworlds.exact" and callable(getattr(exact, name, None)), (
-                    f"{q.id} {part}: allowed helper {helper!r} is not a function of gridworlds.exact"
+                assert module in allowed_modules and callable(getattr(importlib.import_module(module), name, None)), (
+                    f"{q.id} {part}: allowed helper {helper!r} is not a function of {sorted(allowed_modules)}"
                 )
+
+
+def test_the_given_q1_samplers_follow_q1s_law():
+    """``crl_autograder.given_q1`` (what Q8 reuses while graded) draws Q1's law: its pairs' frequencies match the
+    law enumerated over every (i, t, Delta) within 6 standard errors at a fixed seed, its offsets the geometric law."""
+    import problems
+
+    import gridworlds
+    from crl_autograder import given_q1
+
+    env, P = problems.grid("open", 3, 0.0)
+    ds = gridworlds.collect_trajectories(env, gridworlds.uniform_policy(*P.shape[:2]), 40, 4, seed=3)
+    n = 200_000
+    s, a, f = given_q1.sample_positive_pairs(ds, n, 0.7, np.random.default_rng(0))
+    states, actions = ds.states, ds.actions
+    T = actions.shape[1]
+    law = np.zeros((P.shape[0], P.shape[1], P.shape[0]))
+    w = 0.7 ** np.arange(T)
+    w /= w.sum()
+    for k in range(1, T + 1):  # brute force: every (i, t, Delta) with its probability
+        for t in range(T - k + 1):
+            np.add.at(law, (states[:, t], actions[:, t], states[:, t + k]), w[k - 1] / (T - k + 1) / len(states))
+    freq = np.zeros_like(law)
+    np.add.at(freq, (s, a, f), 1.0 / n)
+    se = np.sqrt(law * (1 - law) / n)
+    assert np.all(np.abs(freq - law) <= 6 * se + 1e-12), np.abs(freq - law).max()
+    offsets = given_q1.sample_future_offsets(0.7, n, np.random.default_rng(1))
+    for k in (1, 2, 3):
+        p = 0.3 * 0.7 ** (k - 1)
+        assert abs(np.mean(offsets == k) - p) <= 6 * np.sqrt(p * (1 - p) / n)
 
 
 DELEGATING_Q2 = """

@@ -23,7 +23,7 @@ BY_ID = {m.id: m for m in CATALOGUE + ALTERNATIVES}
 SOLUTION = Grading(impl=submission_path("solutions"))
 STUBS = Grading(impl=submission_path("assignment"))
 #: The questions that ``test_meta_mistakes_cost_only_their_own_question`` checks.
-TWO_MISTAKES_QUESTIONS = ("q1", "q2", "q3", "q4", "q5", "q6")
+TWO_MISTAKES_QUESTIONS = ("q1", "q2", "q3", "q4", "q5", "q6", "q8")
 DETERMINISM_MUTANT, DETERMINISM_QUESTIONS = "q2-uniform-marginal", ("q1", "q2", "q5")
 #: The reference with torch at 2 threads: in the grader (OMP/MKL/OPENBLAS) and in each torch module's worker.
 TWO_THREADS = (("MKL_NUM_THREADS", "2"), ("OMP_NUM_THREADS", "2"), ("OPENBLAS_NUM_THREADS", "2"))
@@ -137,12 +137,13 @@ def test_meta_catalogued_mistake_loses_points_on_its_question(mutant):
 
 
 def test_meta_mistakes_cost_only_their_own_question():
-    """Two mistakes in two modules: those two questions lose points, the four others keep all of theirs (Q7, the
-    extra credit, is left out of this grading: it trains for most of a run and nothing here reads it)."""
+    """Two mistakes in two modules: those two questions lose points, the five others keep all of theirs. Q8 reuses
+    Q1's sampler, and the grader supplies its own while Q8 is graded, so the wrong Q1 must not cost Q8 anything (the
+    class rehearsal of 17 Dec found that it did). Q7, the extra credit that trains for most of a run, is left out."""
     res = graded(Grading(two_mistakes(), TWO_MISTAKES_QUESTIONS))
     per = res["_per_question"]
     assert per["q1"][0] < per["q1"][1] and per["q6"][0] < per["q6"][1], per
-    for q in ("q2", "q3", "q4", "q5"):
+    for q in ("q2", "q3", "q4", "q5", "q8"):
         assert per[q][0] == per[q][1] == QUESTION_POINTS[q], (q, per)
 
 
