@@ -20,6 +20,7 @@ import ctypes
 import ctypes.util
 import os
 import platform
+from collections.abc import Iterator
 
 CLONE_NEWNS = 0x00020000
 CLONE_NEWUSER = 0x10000000
@@ -130,6 +131,18 @@ def enter_namespaces() -> dict:
         with open(f"/proc/self/{name}", "w") as f:
             f.write(text)
     return {"processes": "pid namespace", "network": "network namespace"}
+
+
+def reap_ended() -> Iterator[tuple[int, int]]:
+    """``(pid, wait status)`` of every child of this process that has ended, reaped without blocking."""
+    while True:
+        try:
+            pid, status = os.waitpid(-1, os.WNOHANG)
+        except ChildProcessError:
+            return
+        if pid == 0:
+            return
+        yield pid, status
 
 
 def descendants() -> list[int]:

@@ -470,13 +470,7 @@ def _fork_server(control_fd: int) -> None:
             with contextlib.suppress(BlockingIOError):
                 while os.read(wake_r, 4096):
                     pass
-        while status_fds:  # report every keeper that ended
-            try:
-                pid, status = os.waitpid(-1, os.WNOHANG)
-            except ChildProcessError:
-                break
-            if pid == 0:
-                break
+        for pid, status in confine.reap_ended():  # report every keeper that ended
             owners.pop(pid, None)
             fd = status_fds.pop(pid, None)
             if fd is not None:

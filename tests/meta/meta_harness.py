@@ -206,7 +206,7 @@ class StopWhen:  # ends the session after the first failing test whose feedback 
 
 # One fork server for every grading of this driver (the plugin's SHARED_FORK_SERVER_ENV), as a class run shares one:
 # numpy and torch are imported once per meta run, not once per grading. A grading with other limits starts its own.
-from crl_autograder import sandbox
+from crl_autograder import confine, sandbox
 
 shared = None
 if os.environ.get(sandbox.FORK_SERVER_ENV, "1") != "0":
@@ -240,13 +240,7 @@ def free_lane():
 running = {}
 pending = list(plan["runs"])
 while pending or running:
-    while True:  # note every child that ended
-        try:
-            pid, status = os.waitpid(-1, os.WNOHANG)
-        except ChildProcessError:
-            break
-        if pid == 0:
-            break
+    for pid, status in confine.reap_ended():  # note every child that ended
         job, started = running.pop(pid)
         status = -9 if job.get("killed") else status
         with open(job["done"] + ".tmp", "w") as f:
