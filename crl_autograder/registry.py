@@ -4,7 +4,8 @@ Each question has an id, a title, the student module it grades, its points, a on
 and its student parts: the functions (or ``Class.method``) whose bodies students write. The plugin, the assignment
 generator, ``crl-grade``, ``crl-release`` and the handout's points table all read this; a test checks the README
 tables against it. Adding a question means: a solution module, one entry here, its tests, its catalogued mistakes and
-its notes.
+its notes. The generated text that restates an entry (the README's question table, the handout's points table and
+per-question paragraphs, the exercises' table) is rewritten by ``python -m instructor.generate_assignment``.
 
 Extra-credit questions (``extra_credit=True``) are graded like the others but are not part of the course total.
 """
@@ -37,6 +38,13 @@ class Question:
     #: question costs only its own points
     given_siblings: dict[str, str] = field(default_factory=dict, hash=False)
     minutes: int = 0  #: course staff's estimate of the working time for a student who knows RL (the handout)
+    #: the "theory" cell of the exercises' table (``lecture_notes/exercises.md``): links to the notes' sections,
+    #: relative to ``lecture_notes/``
+    theory: str = ""
+    #: the question's paragraph in the handout's list "What each question asks" (``assignment/README.md``), Markdown
+    #: without the leading ``- ``; its line breaks are kept and the assignment generator indents the lines after the
+    #: first, so write it wrapped as it should read in the handout
+    handout: str = ""
 
     @property
     def number(self) -> str:
@@ -69,6 +77,14 @@ QUESTIONS: tuple[Question, ...] = (
         ),
         understanding=("trajectory_end_bias",),
         minutes=60,
+        theory="[1](01_occupancy.md)",
+        handout="""\
+**Q1 (Eq. 5 and the conventions).** ([exercise](../lecture_notes/exercises.md#q1-future-states-15-points))
+Draw geometric offsets `Delta >= 1`; sample positive triples `(s_t, a_t, s_{t+Delta})` from a dataset of
+trajectories, vectorised, whose law is stated in the docstring of `sample_positive_pairs` (including what happens
+near the end of a trajectory); count the empirical occupancy; estimate `M` by simulation; and compute exactly how
+much clipping and redrawing at trajectory ends distort the pairs in a dataset of trajectories of unequal lengths
+(`trajectory_end_bias`).""",
     ),
     Question(
         "q2",
@@ -79,6 +95,12 @@ QUESTIONS: tuple[Question, ...] = (
         ("future_marginal", "density_ratio", "bayes_optimal_classifier", "expected_bce", "sampled_negatives_optimum"),
         understanding=("sampled_negatives_optimum",),
         minutes=40,
+        theory="[2.1-2.4](02_classifier.md)",
+        handout="""\
+**Q2 (Eq. 7-10).** ([exercise](../lecture_notes/exercises.md#q2-bayes-optimal-ratio-15-points)) The marginal, the
+ratio `R`, the Bayes-optimal classifier and the exact expected loss of any table of logits; then the optimum of a
+loss with `k` negatives per positive, sampled from the batch, and unequal class weights
+(`sampled_negatives_optimum`).""",
     ),
     Question(
         "q3",
@@ -97,6 +119,14 @@ QUESTIONS: tuple[Question, ...] = (
         ),
         understanding=("infonce_log_ratio",),
         minutes=90,
+        theory="[2](02_classifier.md), [4.1](04_l2_geometry.md#41-the-l2-critic-needs-a-bias)",
+        handout="""\
+**Q3 (Eq. 9, Sec. 3.2).** ([exercise](../lecture_notes/exercises.md#q3-contrastive-critic-22-points)) The binary
+NCE loss on a `(B, B)` logit matrix whose diagonal holds the positives, the InfoNCE loss with its logsumexp
+penalty, the critic's logits for the `inner_product` and `l2` parametrisations, the loss of one batch,
+InfoNCE's per-`(s, a)` constant (`infonce_offset`), and `log R` recovered from an InfoNCE critic whose negatives
+were drawn from another distribution `q` (`infonce_log_ratio`). The training loop is given
+(`scaffolding.training`); with its defaults on `four_rooms` your critic should learn `log R` closely.""",
     ),
     Question(
         "q4",
@@ -115,6 +145,14 @@ QUESTIONS: tuple[Question, ...] = (
         understanding=("two_step_mdp",),
         allowed_helpers={"ratio_step": ("gridworlds.exact.goal_values",)},
         minutes=80,
+        theory="[3](03_policy_extraction.md)",
+        handout="""\
+**Q4 (Sec. 3.1).** ([exercise](../lecture_notes/exercises.md#q4-policy-extraction-18-points)) Extract the greedy
+goal-conditioned policy, roll it out, compute the ratio step of goal-conditioned policy iteration (`ratio_step`;
+the given `exact_ratio_iteration` then reaches the optimal policy), collect data with the extracted policy plus
+exploration (the step of the given `contrastive_rl_loop`), the closed-form goal values of a deterministic
+gridworld, and a construction: an MDP on which one step of goal-conditioned policy improvement from the uniform
+policy is not optimal but two are (`two_step_mdp`).""",
     ),
     Question(
         "q5",
@@ -132,6 +170,12 @@ QUESTIONS: tuple[Question, ...] = (
         ),
         understanding=("l2_embedding",),
         minutes=55,
+        theory="[4](04_l2_geometry.md)",
+        handout="""\
+**Q5 (Eq. 11-12, Sec. 3.2).** ([exercise](../lecture_notes/exercises.md#q5-l2-geometry-15-points)) Pairwise L2
+logits (numpy and torch), the greedy action in representation space, the L2 critic rewritten as an inner product,
+an exact L2 embedding `(phi, psi, b)` of a given logit table in a small dimension (`l2_embedding`), and waypoints
+by interpolating between two goal representations.""",
     ),
     Question(
         "q6",
@@ -142,6 +186,12 @@ QUESTIONS: tuple[Question, ...] = (
         ("goal_set_rewards", "outcome_rewards", "q_from_samples", "q_standard_error", "self_normalised_standard_error"),
         understanding=("self_normalised_standard_error",),
         minutes=50,
+        theory="[5](05_rewards.md)",
+        handout="""\
+**Q6 (Eq. 13-16).** ([exercise](../lecture_notes/exercises.md#q6-beyond-one-goal-15-points)) Rewards for goal
+sets and for good (`+1`) and bad (`-1`) outcomes, Q-values from reward-labelled states with the exponentiated
+logit, the exact standard error of that estimate, and the standard error of its self-normalised version
+(`self_normalised_standard_error`).""",
     ),
     Question(
         "q7",
@@ -153,6 +203,11 @@ QUESTIONS: tuple[Question, ...] = (
         understanding=("critical_noise_std",),
         extra_credit=True,
         minutes=75,
+        theory="[6](06_td.md)",
+        handout="""\
+**Q7 (optional, extra credit; notes Sec. 6).** The TD loss of a contrastive critic, the target policy's next
+action, the successor representation by TD, and the noise level at which the greedy bootstrap over tied actions
+stops contracting (`critical_noise_std`).""",
     ),
     Question(
         "q8",
@@ -171,6 +226,13 @@ QUESTIONS: tuple[Question, ...] = (
         given_siblings={"sampling": "crl_autograder.given_q1"},
         extra_credit=True,
         minutes=60,
+        theory="[7](07_observations.md)",
+        handout="""\
+**Q8 (optional, extra credit; notes Sec. 7).** ([exercise](../lecture_notes/exercises.md#q8-unseen-goals-10-points-extra-credit))
+Positive pairs whose future is never one of a set of held-out goals (`sample_pairs_avoiding`, which
+`crl-compare --held-out-goals K` trains with), the Bayes-optimal logit of a critic trained on such pairs and its
+extension to the held-out goals (`held_out_log_ratio`), and a construction: a small map on which the geometry of
+the coordinates misleads an L2 critic (`misleading_map`; the test states the criterion).""",  # noqa: E501
     ),
 )
 

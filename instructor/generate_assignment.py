@@ -31,10 +31,13 @@ Usage::
     python -m instructor.generate_assignment --hints full --out /tmp/full   # another level, elsewhere
     python -m instructor.generate_assignment --check          # exit 1 with a diff summary if assignment/ is stale
 
-``assignment/README.md`` (the handout) is written by hand, except two generated blocks between HTML comments: the
-points table (from the registry) and the paragraph saying what the TODOs hold at the hint level (``hint_paragraph``;
-the committed handout has the ``guided`` one, ``crl-release --hints LEVEL`` writes that level's). ``--check``
-compares both with a fresh generation.
+``assignment/README.md`` (the handout) is written by hand, except three generated blocks between HTML comments: the
+points table (from the registry), the paragraph saying what the TODOs hold at the hint level (``hint_paragraph``;
+the committed handout has the ``guided`` one, ``crl-release --hints LEVEL`` writes that level's) and the list of
+what each question asks (``question_paragraphs``, from ``Question.handout``). Two files outside ``assignment/`` have
+a generated block too: the question table of the repository's ``README.md`` and the table of
+``lecture_notes/exercises.md`` (``exercises_table``, from ``Question.theory``). ``--check`` compares every generated
+block with a fresh generation and fails when one is stale or its markers are missing.
 """
 
 from __future__ import annotations
@@ -357,6 +360,75 @@ def readme(text: str) -> str:
     return _replace_between(text, README_TABLE_BEGIN, README_TABLE_END, question_table(), "README.md")
 
 
+#: The handout's list of what each question asks sits between these markers (``question_paragraphs``).
+QUESTIONS_BEGIN = (
+    "<!-- question paragraphs: generated from the course registry (crl_autograder/registry.py); do not edit -->"
+)
+QUESTIONS_END = "<!-- end of the question paragraphs -->"
+
+
+def question_paragraphs() -> str:
+    """The handout's list "What each question asks": one item per question, its text the registry's
+    ``Question.handout`` with its line breaks kept (the lines after the first indented under the item)."""
+    items = []
+    for q in registry.QUESTIONS:
+        text = q.handout.strip("\n")
+        if not text.strip():
+            raise MarkerError(f"crl_autograder/registry.py: {q.id} has no handout paragraph (Question.handout)")
+        first, *rest = text.split("\n")
+        items.append("\n".join([f"- {first}", *(f"  {line}" if line else "" for line in rest)]))
+    return "\n".join(items)
+
+
+#: The exercises' table (``lecture_notes/exercises.md``) sits between these markers (``exercises``).
+EXERCISES_BEGIN = (
+    "<!-- exercises table: generated from the course registry (crl_autograder/registry.py); do not edit -->"
+)
+EXERCISES_END = "<!-- end of the exercises table -->"
+EXERCISES = ROOT / "lecture_notes" / "exercises.md"
+_NUMBER_WORDS = "no one two three four five six seven eight nine ten eleven twelve".split()
+
+
+def _count(n: int, noun: str) -> str:
+    """``"six questions"``, ``"one extra-credit question"``."""
+    word = _NUMBER_WORDS[n] if n < len(_NUMBER_WORDS) else str(n)
+    return f"{word} {noun}" + ("" if n == 1 else "s")
+
+
+def _and(names: list[str]) -> str:
+    return names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
+
+
+def exercises_table() -> str:
+    """The exercises' table, from the registry: a row per question (its short anchor, title, module, points and the
+    notes' sections behind it), the course total after the graded questions, the extra-credit ones below it, with the
+    sentences around it that count the questions and name the range of short anchors."""
+    core = [q for q in registry.QUESTIONS if not q.extra_credit]
+    extra = [q for q in registry.QUESTIONS if q.extra_credit]
+    intro = f"The assignment has {_count(len(core), 'question')}, {registry.COURSE_POINTS} points in all"
+    if extra:
+        intro += f", and {_count(len(extra), 'extra-credit question')}, {_and([q.number for q in extra])}"
+    rows = [intro + ":", "", "| question | module | points | theory |", "| --- | --- | ---: | --- |"]
+
+    def row(q: registry.Question) -> str:
+        title = q.title + (" (extra credit)" if q.extra_credit else "")
+        return f"| [{q.number}](#{q.id}) {title} | `{q.module}` | {q.points} | {q.theory} |"
+
+    rows += [row(q) for q in core] + [f"| | | **{registry.COURSE_POINTS}** | |"] + [row(q) for q in extra]
+    first, last = registry.QUESTIONS[0].id, registry.QUESTIONS[-1].id
+    rows += [
+        "",
+        "The headings keep their first anchors (`#q3-contrastive-critic-25-points`, ...) so that older links still "
+        f"work; the\nshort anchors `#{first}` ... `#{last}` do not depend on the points.",
+    ]
+    return "\n".join(rows)
+
+
+def exercises(text: str) -> str:
+    """The exercises' ``text`` with its table written fresh from the registry."""
+    return _replace_between(text, EXERCISES_BEGIN, EXERCISES_END, exercises_table(), "lecture_notes/exercises.md")
+
+
 def hint_paragraph(level: str = DEFAULT_LEVEL) -> str:
     """The handout's sentences on what a TODO holds at hint level ``level``, wrapped to the handout's width."""
     if level not in LEVELS:
@@ -373,9 +445,10 @@ def _replace_between(text: str, begin: str, end: str, content: str, name: str = 
 
 
 def handout(text: str, level: str = DEFAULT_LEVEL) -> str:
-    """The handout ``text`` with its generated blocks written fresh: the points table and the paragraph on what the
-    TODOs hold at hint level ``level``."""
+    """The handout ``text`` with its generated blocks written fresh: the points table, the paragraph on what the
+    TODOs hold at hint level ``level`` and the list of what each question asks."""
     text = _replace_between(text, TABLE_BEGIN, TABLE_END, points_table())
+    text = _replace_between(text, QUESTIONS_BEGIN, QUESTIONS_END, question_paragraphs())
     return _replace_between(text, LEVEL_BEGIN, LEVEL_END, hint_paragraph(level))
 
 
@@ -409,11 +482,20 @@ def check(files: dict[str, str]) -> list[str]:
     for name in HANDWRITTEN:
         if not (TARGET / name).exists():
             problems.append(f"assignment/{name} (the handout, written by hand) is missing")
-    readme_path = TARGET / "README.md"
-    if readme_path.exists() and handout(readme_path.read_text()) != readme_path.read_text():
-        problems.append("assignment/README.md: its points table or hint-level paragraph is stale (regenerate)")
-    if README.exists() and readme(README.read_text()) != README.read_text():
-        problems.append("README.md: its question table is stale (regenerate)")
+    stale = {
+        TARGET / "README.md": (handout, "its points table, question paragraphs or hint-level paragraph"),
+        README: (readme, "its question table"),
+        EXERCISES: (exercises, "its table"),
+    }
+    for path, (fresh, what) in stale.items():
+        if not path.exists():
+            continue
+        try:
+            if fresh(path.read_text()) != path.read_text():
+                shown = path.relative_to(ROOT) if path.is_relative_to(ROOT) else path
+                problems.append(f"{shown}: {what} is stale (regenerate)")
+        except MarkerError as err:
+            problems.append(str(err))
     return problems
 
 
@@ -439,8 +521,9 @@ def main(argv: list[str] | None = None) -> int:
     handout_path = TARGET / "README.md"
     if handout_path.exists() and args.out is None:
         handout_path.write_text(handout(handout_path.read_text()))
-        if README.exists():
-            README.write_text(readme(README.read_text()))
+        for path, fresh in ((README, readme), (EXERCISES, exercises)):
+            if path.exists():
+                path.write_text(fresh(path.read_text()))
     print(f"wrote {len(files)} files to {target}/ ({args.hints} hints)")
     print(share_table())
     return 0

@@ -99,3 +99,35 @@ def test_the_release_readme_states_the_default_data_size():
     words = {1_000_000: "a million", 3_000_000: "3 million"}.get(transitions, f"{transitions:,}")
     assert words in release.COMPARE_SECTION, f"the default run has {transitions:,} transitions ({words!r})"
     assert "a million" not in release.COMPARE_SECTION or transitions == 1_000_000
+
+
+def test_the_handout_lists_what_each_question_asks_from_the_registry():
+    """The handout's list "What each question asks" is the generator's, from ``Question.handout``: a hand edit is
+    stale, and the markers around it must be there."""
+    from instructor import generate_assignment as gen
+
+    text = (ROOT / "assignment/README.md").read_text()
+    assert gen.handout(text) == text, "the handout is stale: run python -m instructor.generate_assignment"
+    for q in QUESTIONS:
+        assert q.handout.strip(), f"{q.id} has no handout paragraph (Question.handout in crl_autograder/registry.py)"
+        assert f"\n- {q.handout.splitlines()[0]}\n" in text, f"the handout has no paragraph starting {q.id}'s"
+    edited = text.replace("(`trajectory_end_bias`).", "(`trajectory_end_bias`), edited by hand.", 1)
+    assert edited != text and gen.handout(edited) == text
+    with pytest.raises(gen.MarkerError, match="needs the markers"):
+        gen.handout(text.replace(gen.QUESTIONS_END, ""))
+
+
+def test_check_fails_on_a_stale_generated_block_outside_assignment(tmp_path, monkeypatch):
+    """``--check`` names a stale exercises table, and a file whose markers are missing, instead of passing."""
+    from instructor import generate_assignment as gen
+
+    text = gen.EXERCISES.read_text()
+    stale, unmarked = tmp_path / "stale.md", tmp_path / "unmarked.md"
+    stale.write_text(text.replace("| `sampling` | 15 |", "| `sampling` | 14 |", 1))
+    unmarked.write_text(text.replace(gen.EXERCISES_BEGIN, ""))
+    files = gen.generate()
+    monkeypatch.setattr(gen, "EXERCISES", stale)
+    assert any("stale.md: its table is stale" in p for p in gen.check(files))
+    assert gen.main(["--check"]) == 1
+    monkeypatch.setattr(gen, "EXERCISES", unmarked)
+    assert any("needs the markers" in p for p in gen.check(files))

@@ -111,3 +111,16 @@ def test_exercise_points_match_the_registry() -> None:
             f"exercises.md's table gives Q{number} {row.group(1)} points, not {q.points}"
         )
     assert f"**{COURSE_POINTS}**" in text, f"exercises.md's table does not total {COURSE_POINTS}"
+
+
+def test_the_exercises_table_is_written_from_the_registry():
+    """The exercises' table (rows, total, the sentences counting the questions and naming the short anchors) is the
+    assignment generator's: a hand edit is stale (run ``python -m instructor.generate_assignment``)."""
+    from instructor import generate_assignment as gen
+
+    text = (NOTES_DIR / "exercises.md").read_text(encoding="utf-8")
+    assert gen.exercises(text) == text, "exercises.md's table is stale: run python -m instructor.generate_assignment"
+    edited = text.replace("| `bayes` | 15 |", "| `bayes` | 16 |", 1)
+    assert edited != text and gen.exercises(edited) == text
+    with pytest.raises(gen.MarkerError, match="exercises.md needs the markers"):
+        gen.exercises(text.replace(gen.EXERCISES_END, ""))
