@@ -27,7 +27,7 @@ import gridworlds
 from gridworlds import exact
 from gridworlds.metrics import weighted_pearson, weighted_spearman
 from scaffolding.config import TD, TDConfig
-from scaffolding.td import TARGETS, decaying_adam, goal_distribution, sa_distribution, train_td
+from scaffolding.td import TARGETS, TableAdam, goal_distribution, sa_distribution, train_td
 
 
 # -- the Monte Carlo baseline ---------------------------------------------------------------------------------------
@@ -41,7 +41,7 @@ def train_mc(dataset: Any, gamma: float, config: TDConfig = TD) -> np.ndarray:
     n_traj, T = actions.shape
     S, A, B = int(dataset.n_states), int(dataset.n_actions), config.batch_size
     table = torch.zeros((S, A, S), dtype=torch.float64, requires_grad=True)
-    opt, sched = decaying_adam(table, config)
+    opt = TableAdam(table, config)
     flat = table.view(-1)
     for _ in range(config.n_steps):
         delta = np.minimum(rng.geometric(1.0 - gamma, size=B), T)
@@ -53,10 +53,9 @@ def train_mc(dataset: Any, gamma: float, config: TDConfig = TD) -> np.ndarray:
         diagonal = torch.diagonal(logits)
         negatives = F.softplus(logits).sum() - F.softplus(diagonal).sum()
         loss = F.softplus(-diagonal).mean() + negatives / (B * (B - 1))
-        opt.zero_grad(set_to_none=True)
+        table.grad = None
         loss.backward()
         opt.step()
-        sched.step()
     return table.detach().numpy().copy()
 
 

@@ -127,12 +127,51 @@ def sa_distribution(dataset: Any) -> np.ndarray:
 
 
 # -- the given loops ------------------------------------------------------------------------------------------------
-def decaying_adam(table: torch.Tensor, config: TDConfig) -> tuple[torch.optim.Optimizer, Any]:
-    """Adam on a free table, its rate decayed linearly to 0 over ``config.n_steps`` (constant if not ``decay``)."""
-    opt = torch.optim.Adam([table], lr=config.lr)
-    n = max(1, config.n_steps)
-    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda k: max(0.0, 1.0 - k / n) if config.decay else 1.0)
-    return opt, sched
+class TableAdam:
+    """Adam on one free table, its rate decayed linearly to 0 over ``config.n_steps`` (constant if not ``decay``).
+
+    The arithmetic of ``torch.optim.Adam``'s single-tensor CPU update (default betas and eps, no weight decay) with
+    ``LambdaLR``'s rate ``lr * max(0, 1 - k / n_steps)`` at step ``k``, op for op, so the tables are bit-identical
+    to that optimizer's (tests/test_scaffolding/test_td_adam.py checks it against ``torch.optim.Adam``); without the
+    optimizer's per-step dispatch, the scheduler, and the import of ``torch._dynamo`` that ``Adam()`` triggers (1.5 s
+    of a run). The table of the TD loop is dense, so each step is a handful of passes over it in preallocated buffers.
+    """
+
+    BETA1, BETA2, EPS = 0.9, 0.999, 1e-8
+
+    def __init__(self, table: torch.Tensor, config: TDConfig) -> None:
+        self.table, self.lr, self.decay = table, float(config.lr), bool(config.decay)
+        self.n = max(1, config.n_steps)
+        self.k = 0  # steps taken
+        self.exp_avg = torch.zeros_like(table, memory_format=torch.preserve_format)
+        self.exp_avg_sq = torch.zeros_like(table, memory_format=torch.preserve_format)
+        self._denom = torch.empty_like(table)
+
+    def rate(self) -> float:
+        """The learning rate of the next step (``LambdaLR``: ``lr * lambda(k)``)."""
+        return self.lr * (max(0.0, 1.0 - self.k / self.n) if self.decay else 1.0)
+
+    @torch.no_grad()
+    def step(self) -> None:
+        """One Adam step with ``table.grad``, which is then cleared (``zero_grad(set_to_none=True)``)."""
+        grad = self.table.grad
+        lr = self.rate()
+        self.k += 1
+        step = float(self.k)
+        self.exp_avg.lerp_(grad, 1 - self.BETA1)
+        self.exp_avg_sq.mul_(self.BETA2).addcmul_(grad, grad, value=1 - self.BETA2)
+        step_size = lr / (1 - self.BETA1**step)
+        denom = torch.sqrt(self.exp_avg_sq, out=self._denom)
+        denom.div_((1 - self.BETA2**step) ** 0.5).add_(self.EPS)
+        self.table.addcdiv_(self.exp_avg, denom, value=-step_size)
+        self.table.grad = None
+
+
+def polyak_(target: torch.Tensor, table: torch.Tensor, tau: float, buffer: torch.Tensor) -> None:
+    """``target <- (1 - tau) target + tau table`` in place (``buffer``: scratch of the same shape)."""
+    with torch.no_grad():
+        torch.mul(table, tau, out=buffer)
+        target.mul_(1.0 - tau).add_(buffer)
 
 
 def train_td(
@@ -157,7 +196,8 @@ def train_td(
     S, A, n = int(dataset.n_states), int(dataset.n_actions), len(tr["s"])
     table = torch.zeros((S, A, S), dtype=torch.float64, requires_grad=True)
     target_table = torch.zeros((S, A, S), dtype=torch.float64)
-    opt, sched = decaying_adam(table, config)
+    opt = TableAdam(table, config)
+    scratch = torch.empty_like(target_table)
     losses = []
     K = max(1, int(config.goals_per_transition))
     for _ in range(config.n_steps):
@@ -165,13 +205,11 @@ def train_td(
         g = tr["s_next"][rng.integers(n, size=len(i))]
         a_next = module.next_actions(target_table, tr["s_next"][i], g, tr["a_next"][i], target=target, rng=rng)
         loss = module.td_loss(table, target_table, tr["s"][i], tr["a"][i], tr["s_next"][i], a_next, g, gamma)
-        opt.zero_grad(set_to_none=True)
+        table.grad = None
         loss.backward()
         opt.step()
-        sched.step()
-        with torch.no_grad():
-            target_table.mul_(1.0 - config.tau).add_(config.tau * table.detach())
-        losses.append(float(loss.detach()))
+        polyak_(target_table, table, config.tau, scratch)
+        losses.append(loss.item())
     return table.detach().numpy().copy(), {"loss": losses}
 
 
