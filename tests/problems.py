@@ -2,12 +2,18 @@
 and independent cross-checks of ``gridworlds.exact`` that follow its 0/0 rule (``R = 0`` where ``M = 0``, ``inf``
 where ``M > 0 = m``; never NaN).
 
+The last section declares how a graded test's chance failures are bounded (``FalseNegativeDesign``): each test module
+lists its own in ``FALSE_NEGATIVE_DESIGNS``, and ``benchmarks/false_negative_design.py`` collects them.
+
 Importable as ``problems`` from any test: ``tests/conftest.py`` puts ``tests/`` on ``sys.path``."""
 
 from __future__ import annotations
 
 import importlib.util
+import math
 import sys
+from collections.abc import Callable
+from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
 from types import ModuleType
@@ -89,3 +95,54 @@ def visible_test_module(hidden_test_file: str, name: str) -> ModuleType:
     sys.modules[name] = module
     spec.loader.exec_module(module)
     return module
+
+
+# -- false-negative designs ------------------------------------------------------------------------------------------
+#: The threshold, in standard errors, of a design that does not use its test module's own ``Z``.
+DEFAULT_Z = 5.0
+
+
+@dataclass(frozen=True)
+class FalseNegativeDesign:
+    """How often a correct submission can fail the graded test ``test`` by chance, declared beside the test.
+
+    A test module lists its designs in a module-level ``FALSE_NEGATIVE_DESIGNS``; nothing in grading reads them.
+    ``benchmarks/false_negative_design.py`` imports the test modules of the registry's questions, collects the lists
+    and writes the table of designed against measured rates into ``tests/GRADER_NOTES.md``.
+
+    - ``compute()`` returns ``(statistic, threshold, rate)``: the statistic with its law for a correct submission,
+      the threshold as words, and an upper bound on the probability that a correct submission fails (a float). It is
+      called only by the benchmark, so it may build the test's problems and call the test module's helpers.
+    - ``criteria`` (training tests, whose learned table has no closed-form law): maps the learned tables of one
+      simulated grading to ``{name: (value, threshold, sign)}``, ``sign = +1`` for "value >= threshold" and ``-1``
+      for "value <= threshold"; the benchmark reports each criterion's margin across seeds.
+    """
+
+    test: str
+    compute: Callable[[], tuple[str, str, float]] | None = None
+    criteria: Callable[[list[np.ndarray]], dict[str, tuple[float, float, int]]] | None = None
+
+
+def exact_design(test: str, what: str) -> FalseNegativeDesign:
+    """A test that leaves nothing to chance: it checks ``what`` exactly (designed rate 0)."""
+    return FalseNegativeDesign(test, lambda: (what, "exact (no tolerance on chance)", 0.0))
+
+
+def collision_design(test: str, what: str) -> FalseNegativeDesign:
+    """A test whose only chance failure is two seeds giving the same draws (designed rate 1e-30)."""
+    return FalseNegativeDesign(test, lambda: (what, "two draws with different seeds must differ", 1e-30))
+
+
+def binomial_outside(n: np.ndarray | int, p: np.ndarray, tol: np.ndarray) -> np.ndarray:
+    """``Pr(|X / n - p| > tol)`` for ``X ~ Binomial(n, p)``, exactly, elementwise (0 where ``p`` is 0 or 1)."""
+    from scipy import stats  # only the benchmark calls this: the graded tests do not import scipy for it
+
+    n, p, tol = np.broadcast_arrays(np.asarray(n, dtype=float), np.asarray(p, dtype=float), np.asarray(tol, float))
+    above = stats.binom.sf(np.floor(n * (p + tol) + 1e-9), n, p)
+    below = stats.binom.cdf(np.ceil(n * (p - tol) - 1e-9) - 1, n, p)
+    return np.where((p > 0) & (p < 1), above + below, 0.0)
+
+
+def z_outside(n: int, p: float, z: float = DEFAULT_Z) -> float:
+    """``Pr(|X - n p| / sqrt(n p (1 - p)) > z)`` for ``X ~ Binomial(n, p)``."""
+    return float(binomial_outside(n, p, z * math.sqrt(p * (1 - p) / n)))

@@ -466,3 +466,93 @@ def _end_bias(student, gamma: float, horizons) -> np.ndarray:
     if not np.all((got >= 0) & (got <= 1)):
         raise fb.fail(shown, expected="two probabilities in [0, 1]", got=f"({got[0]:.10g}, {got[1]:.10g})")
     return got
+
+
+# -- false-negative designs (read by benchmarks/false_negative_design.py, not by grading) -----------------------------
+def _design_offsets_law() -> tuple[str, str, float]:
+    n, gamma = 200_000, 0.8
+    k = np.arange(1, 11)
+    want = (1 - gamma) * gamma ** (k - 1)
+    cells = problems.binomial_outside(n, want, Z * np.sqrt(want * (1 - want) / n)).sum()
+    from scipy import stats
+
+    return (
+        f"the mean of n = {n} geometric offsets (CLT normal) and the frequencies of Delta = 1..10 (Binomial(n, p_k))",
+        f"{Z:g} standard errors, two-sided, each of the 11",
+        float(cells + 2 * stats.norm.sf(Z)),
+    )
+
+
+def _design_pairs_exact_law() -> tuple[str, str, float]:
+    gamma, batch = 0.8, 200_000
+    ds, P, _ = _uniform_data(300, 5, seed=5)
+    S, A = P.shape[:2]
+    law = pair_law(ds.states, ds.actions, gamma, S, A)
+    rate = problems.binomial_outside(batch, law, Z * np.sqrt(law * (1 - law) / batch) + 1e-12).sum()
+    cells = int((law > 0).sum())
+    return (
+        f"the count of each (s, a, future) among {batch} pairs: Binomial({batch}, exact law of the pair), "
+        f"{cells} cells with mass",
+        f"{Z:g} standard errors per cell",
+        float(rate),
+    )
+
+
+def _design_clock() -> tuple[str, str, float]:
+    T, gamma, batch = 8, 0.8, 100_000  # 50 clock trajectories: the law does not depend on their number
+    k = np.arange(1, T + 1)
+    want = (1 - gamma) * gamma ** (k - 1)
+    want /= want.sum()
+    rate = problems.binomial_outside(batch, want, Z * np.sqrt(want * (1 - want) / batch)).sum()
+    for kk, w in zip(k, want, strict=True):  # anchors given the offset, at the expected number of such pairs
+        N = int(round(batch * w))
+        p = 1.0 / (T - kk + 1)
+        rate += (T - kk + 1) * float(problems.binomial_outside(N, p, Z * np.sqrt(p * (1 - p) / N)))
+    return (
+        f"offset frequencies (8 cells, Binomial({batch}, truncated geometric)) and, per offset, the anchor "
+        "frequencies (36 cells, Binomial(N_k, 1/(T - k + 1)) at N_k = its expectation)",
+        f"{Z:g} standard errors per cell",
+        float(rate),
+    )
+
+
+def _design_mc_exact() -> tuple[str, str, float]:
+    gamma, n = 0.8, 3000
+    P, pi, _ = _mc_problem()
+    M = problems.occupancy(P, pi, gamma)
+    rate = problems.binomial_outside(n, M, Z * np.sqrt(M * (1 - M) / n) + 1.0 / n).sum()
+    return (
+        f"each entry of the estimate: Binomial({n}, M[s, a, x]) / {n}, {M.size} cells",
+        f"{Z:g} standard errors + 1/n per cell",
+        float(rate),
+    )
+
+
+def _design_mc_spread() -> tuple[str, str, float]:
+    from scipy import stats
+
+    seeds = 40
+    return (
+        f"the mean of {seeds} per-seed ratios mean((M_hat - M)^2) / mean(M (1 - M) / n) (each of expectation 1, "
+        f"an average over 405 cells, near normal): a t statistic with {seeds - 1} degrees of freedom",
+        f"|mean - 1| <= {Z:g} standard errors (estimated from the 40 ratios)",
+        float(2 * stats.t.sf(Z, seeds - 1)),
+    )
+
+
+FALSE_NEGATIVE_DESIGNS = [
+    problems.collision_design(
+        "test_q1_offsets_shape_dtype_support", "shape, support >= 1, same seed same draws, gamma = 0 ones"
+    ),
+    problems.FalseNegativeDesign("test_q1_offsets_follow_geometric_law", _design_offsets_law),
+    problems.exact_design(
+        "test_q1_pairs_come_from_the_data", "every triple lies on a trajectory, 1 <= Delta <= T (support)"
+    ),
+    problems.FalseNegativeDesign("test_q1_pairs_follow_their_exact_law", _design_pairs_exact_law),
+    problems.FalseNegativeDesign("test_q1_pairs_offsets_and_anchors_on_a_clock", _design_clock),
+    problems.FalseNegativeDesign("test_q1_monte_carlo_occupancy_matches_exact", _design_mc_exact),
+    problems.collision_design(
+        "test_q1_monte_carlo_occupancy_is_a_simulation", "one-hot rows with n = 1; seeds give other draws"
+    ),
+    problems.FalseNegativeDesign("test_q1_monte_carlo_occupancy_spread_across_seeds", _design_mc_spread),
+]

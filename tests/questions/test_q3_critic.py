@@ -685,3 +685,47 @@ def test_q3_step_loss_uses_the_chosen_loss(student):
             hint="an unknown loss name is a ValueError (the contract): dispatch on the two names and raise otherwise, "
             "instead of treating every other name as one of them",
         )
+
+
+# -- false-negative designs (read by benchmarks/false_negative_design.py, not by grading) -----------------------------
+def _training_criteria(parametrisation: str):
+    """corr >= thr, |offset| <= thr and excess <= thr of ``check_training``, as ``(value, threshold, sign)``."""
+
+    def criteria(tables: list[np.ndarray]) -> dict[str, tuple[float, float, int]]:
+        _, _, _, p_sa, M, m, logR = train_problem()
+        target = TRAIN_TARGETS[parametrisation]
+        table = tables[0]
+        w = p_sa[:, :, None] * (M + m[None, None, :])
+        offset = float(np.sum(w * (table - logR)) / w.sum())
+        corr = float(np.corrcoef(table.ravel(), logR.ravel())[0, 1])
+
+        def bce(f: np.ndarray) -> float:
+            return float(
+                np.sum(p_sa[:, :, None] * M * _softplus(-f))
+                + np.sum(p_sa[:, :, None] * m[None, None, :] * _softplus(f))
+            )
+
+        return {
+            "corr": (corr, target["corr"], +1),
+            "|offset|": (abs(offset), target["offset"], -1),
+            "excess": (bce(table) - bce(logR), target["excess"], -1),
+        }
+
+    return criteria
+
+
+_SEEDED_CRITIC = "pairwise, forward and logit_table agree on a seeded critic"
+#: Q3's seeded critics are checked against themselves: the seed only sets the weights, so nothing is left to chance.
+FALSE_NEGATIVE_DESIGNS = [
+    problems.exact_design("test_q3_critic_mlp_consistent", _SEEDED_CRITIC),
+    problems.exact_design("test_q3_critic_inner_product_consistent", _SEEDED_CRITIC),
+    problems.exact_design("test_q3_critic_l2_consistent", _SEEDED_CRITIC),
+    problems.exact_design(
+        "test_q3_step_loss_uses_the_chosen_loss", "the step loss of a seeded critic against the chosen loss"
+    ),
+    problems.FalseNegativeDesign("test_q3_train_mlp_learns_log_ratio", criteria=_training_criteria("mlp")),
+    problems.FalseNegativeDesign(
+        "test_q3_train_inner_product_learns_log_ratio", criteria=_training_criteria("inner_product")
+    ),
+    problems.FalseNegativeDesign("test_q3_train_l2_learns_log_ratio", criteria=_training_criteria("l2")),
+]

@@ -438,3 +438,40 @@ def test_q4_two_step_mdp_needs_exactly_two_improvement_steps(student):
             "the states whose improvement depends on those. A mistake that needs one more level of look-ahead "
             "takes a third step",
         )
+
+
+# -- false-negative designs (read by benchmarks/false_negative_design.py, not by grading) -----------------------------
+def _design_rollouts() -> tuple[str, str, float]:
+    reps, horizon = 400, 4
+    _, P = problems.grid("open", 3, 0.3)
+    S = P.shape[0]
+    actions = np.random.default_rng(53).integers(0, 5, size=(S, S))
+    want = reach_probability(P, actions, horizon)
+    rate = problems.binomial_outside(reps, want, Z * np.sqrt(want * (1 - want) / reps) + 1.0 / reps).sum()
+    return (
+        f"the success count of each (start, goal): Binomial({reps}, exact reach probability), {want.size} cells "
+        "(the slip-free part is exact)",
+        f"{Z:g} standard errors + 1/reps per cell",
+        float(rate),
+    )
+
+
+def _design_collect() -> tuple[str, str, float]:
+    n, length, eps, S, A = 300, 30, 0.3, 9, 5
+    p = 1 - eps + eps / A
+    goals = S * problems.z_outside(n, 1 / S, Z)
+    return (
+        f"greedy actions among {n * length} steps: Binomial({n * length}, {p:.2f}); commanded goals: "
+        f"Binomial({n}, 1/{S}) per goal",
+        f"|z| <= {Z:g} for the fraction and each of the 9 goal counts",
+        float(problems.z_outside(n * length, p, Z) + goals),
+    )
+
+
+FALSE_NEGATIVE_DESIGNS = [
+    problems.FalseNegativeDesign("test_q4_rollouts_reach_goals_at_the_exact_rate", _design_rollouts),
+    problems.collision_design(
+        "test_q4_rollouts_are_deterministic_in_rng", "same seed same outcomes, another seed others"
+    ),
+    problems.FalseNegativeDesign("test_q4_collect_follows_the_exploring_policy", _design_collect),
+]

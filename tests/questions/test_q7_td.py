@@ -598,3 +598,70 @@ def test_q7_critical_noise_std_tied_actions_by_simulation(student):
                 + ("above" if growth > 1 else "below")
                 + " 1 at your sigma (a first-order expansion in sigma is not the root)",
             )
+
+
+# -- false-negative designs (read by benchmarks/false_negative_design.py, not by grading) -----------------------------
+def _design_policy_draws(pi: np.ndarray, n: int, label: str) -> tuple[str, str, float]:
+    z = problems.DEFAULT_Z
+    p = np.asarray(pi).reshape(-1, pi.shape[-1])
+    rate = problems.binomial_outside(n, p, z * np.sqrt(p * (1 - p) / n) + 1e-12 + 1e-9).sum()
+    return (
+        f"the frequency of each action {label}: Binomial({n}, pi), {int(((p > 0) & (p < 1)).sum())} random cells "
+        "(probability-0 actions must never appear)",
+        "5 standard errors per cell",
+        float(rate),
+    )
+
+
+def _design_fixed_policy() -> tuple[str, str, float]:
+    pi = np.array([[0.7, 0.1, 0.1, 0.1], [0.0, 0.0, 0.5, 0.5], [0.25, 0.25, 0.25, 0.25]])
+    return _design_policy_draws(pi, 10_000, "at each of 3 next states")
+
+
+def _design_goal_policy() -> tuple[str, str, float]:
+    pi = np.array([[[0.6, 0.3, 0.1], [0.1, 0.1, 0.8]], [[0.2, 0.2, 0.6], [0.5, 0.5, 0.0]]])
+    return _design_policy_draws(pi, 15_000, "for each of 4 (s', g)")
+
+
+def _criteria_off_policy(tables: list[np.ndarray]) -> dict[str, tuple[float, float, int]]:
+    _, P, pi_data, d = open_problem()
+    S, A = P.shape[:2]
+    q, p_sa = engine.goal_distribution(d), engine.sa_distribution(d)
+    weights = p_sa[:, :, None] * q[None, None, :]
+    policy = exact.target_policy_table(directed_policy(S, A), P, GAMMA, pi_data)
+    want = exact.target_log_ratio(P, policy, q, GAMMA)
+    f = tables[0]
+    return {
+        "pearson": (float(weighted_pearson(f, want, weights)), 0.97, +1),
+        "mean |error|": (weighted_error(f, want, weights), 0.5, -1),
+    }
+
+
+def _criteria_optimal(tables: list[np.ndarray]) -> dict[str, tuple[float, float, int]]:
+    _, P, _, d = open_problem(1)
+    q, p_sa = engine.goal_distribution(d), engine.sa_distribution(d)
+    weights = p_sa[:, :, None] * q[None, None, :]
+    want = np.log(exact.optimal_goal_q(P, GAMMA)) - np.log(q)[None, None, :]
+    f = tables[0]
+    best = truth.reach_rate(P, exact.optimal_goal_policy(P, GAMMA), 6)
+    return {
+        "mean |error|": (weighted_error(f, want, weights), 0.4, -1),
+        "reach": (float(truth.reach_rate(P, truth.greedy_actions(f), 6)), best - 0.02, +1),
+    }
+
+
+def _criteria_stitching(tables: list[np.ndarray]) -> dict[str, tuple[float, float, int]]:
+    _, P, _, cross = cross_problem()
+    reach = float(exact.reach_probability(P, truth.greedy_actions(tables[0]), 8)[cross].mean())
+    return {"cross-corridor reach": (reach, 0.95, +1)}
+
+
+FALSE_NEGATIVE_DESIGNS = [
+    problems.FalseNegativeDesign("test_q7_next_actions_follow_a_fixed_policy", _design_fixed_policy),
+    problems.FalseNegativeDesign("test_q7_next_actions_follow_a_goal_conditioned_policy", _design_goal_policy),
+    problems.FalseNegativeDesign(
+        "test_q7_off_policy_evaluation_learns_the_target_policy", criteria=_criteria_off_policy
+    ),
+    problems.FalseNegativeDesign("test_q7_optimal_control_learns_the_optimal_ratio", criteria=_criteria_optimal),
+    problems.FalseNegativeDesign("test_q7_stitching_reaches_cross_corridor_goals", criteria=_criteria_stitching),
+]

@@ -442,3 +442,35 @@ def test_q8_misleading_map_misleads_the_coordinates(student):
             "(s, a, g) have g near (s, a) in the plane and far from it by moves: one wall between two cells "
             "is not enough, most cells must be like that",
         )
+
+
+# -- false-negative designs (read by benchmarks/false_negative_design.py, not by grading) -----------------------------
+def design_conditioned_law(cases) -> tuple[str, str, float]:
+    """The design of a law check of ``sample_pairs_avoiding`` over ``cases`` of ``(n_traj, length, seed, gamma,
+    held_out, batch)`` (also used by the hidden module's test)."""
+    rate, cells = 0.0, 0
+    for n_traj, length, seed, gamma, held_out, batch in cases:
+        ds = _uniform_data(n_traj, length, seed=seed)
+        law = conditioned_pair_law(ds.states, ds.actions, gamma, 9, 5, held_out)
+        rate += problems.binomial_outside(batch, law, Z * np.sqrt(law * (1 - law) / batch) + 1e-12).sum()
+        cells += int((law > 0).sum())
+    return (
+        f"the count of each (s, a, future) among the pairs: Binomial(batch, Q1's exact law conditioned on the future "
+        f"not held out), {cells} cells with mass",
+        f"{Z:g} standard errors per cell",
+        float(rate),
+    )
+
+
+FALSE_NEGATIVE_DESIGNS = [
+    problems.collision_design(
+        "test_q8_avoiding_pairs_come_from_the_data", "support, no held-out future, same seed same triples"
+    ),
+    problems.FalseNegativeDesign(
+        "test_q8_avoiding_pairs_follow_the_conditioned_law",
+        lambda: design_conditioned_law([(300, 5, 5, 0.8, [4, 8], 200_000)]),
+    ),
+    problems.exact_design(
+        "test_q8_avoiding_pairs_refuse_a_set_no_future_avoids", "a ValueError for a set no future avoids"
+    ),
+]

@@ -130,3 +130,10 @@ def test_q1_trajectory_end_bias_edge_cases(student):
                 if gamma > 0.99
                 else "check the edge cases: with gamma = 0 the offset is always 1; with T = 1 only Delta = 1 fits",
             )
+
+
+#: How a correct submission's chance failures are bounded (``problems.FalseNegativeDesign``; read by
+#: ``benchmarks/false_negative_design.py``, not by grading).
+FALSE_NEGATIVE_DESIGNS = [
+    problems.exact_design("test_q1_pairs_on_short_trajectories", "support of the triples on trajectories of 3 steps"),
+]

@@ -139,3 +139,12 @@ def test_q3_critic_takes_other_goals_and_forward_is_linear(student):
             inputs=inputs,
             hint="pairwise is (B, B') for B pairs and B' goals: do not assume as many goals as pairs",
         )
+
+
+#: How a correct submission's chance failures are bounded (``problems.FalseNegativeDesign``; read by
+#: ``benchmarks/false_negative_design.py``, not by grading).
+FALSE_NEGATIVE_DESIGNS = [
+    problems.exact_design(
+        "test_q3_critic_takes_other_goals_and_forward_is_linear", "identities of a seeded critic's logits"
+    ),
+]

@@ -106,3 +106,13 @@ def test_q4_rollouts_advance_together(student):
             hint="draw the next states of all N rollouts in one call per step (one uniform each, inverse transform "
             "on the cumulative rows of P), not one rollout at a time",
         )
+
+
+#: How a correct submission's chance failures are bounded (``problems.FalseNegativeDesign``; read by
+#: ``benchmarks/false_negative_design.py``, not by grading).
+FALSE_NEGATIVE_DESIGNS = [
+    problems.exact_design(
+        "test_q4_rollouts_advance_together", "rollouts advance together (a deterministic construction)"
+    ),
+    problems.exact_design("test_q4_collect_without_exploration_is_greedy", "with epsilon = 0 every action is greedy"),
+]

@@ -162,3 +162,20 @@ def test_q7_critical_noise_std_exact_with_ties(student):
             got=f"sigma = {got:.8g}, at which gamma * E[exp(sigma Y)] = {growth:.8f} (by quadrature here)",
             hint=hint,
         )
+
+
+# -- false-negative designs (read by benchmarks/false_negative_design.py, not by grading) -----------------------------
+def _criteria_sr(tables: list[np.ndarray]) -> dict[str, tuple[float, float, int]]:
+    V = _visible_q7()
+    _, P, pi, d = V.open_problem(2)
+    M = exact.discounted_occupancy(P, pi, V.GAMMA)
+    p_sa = V.engine.sa_distribution(d)
+    return {"mean TV to M": (float((p_sa * 0.5 * np.abs(tables[0] - M).sum(axis=-1)).sum()), 0.06, -1)}
+
+
+FALSE_NEGATIVE_DESIGNS = [
+    problems.exact_design(
+        "test_q7_next_actions_goal_conditioned_policy", "one-hot policy rows: every draw is determined"
+    ),
+    problems.FalseNegativeDesign("test_q7_sr_by_td_converges_to_the_exact_occupancy", criteria=_criteria_sr),
+]

@@ -131,3 +131,15 @@ def test_q8_held_out_log_ratio_at_the_edges(student):
         got=f"a return value: {fb.type_name(got)}",
         hint="when the data leaves no mass outside H (1 - m(H) = 0) there is no critic to speak of: raise ValueError",
     )
+
+
+#: How a correct submission's chance failures are bounded (``problems.FalseNegativeDesign``; read by
+#: ``benchmarks/false_negative_design.py``, not by grading).
+FALSE_NEGATIVE_DESIGNS = [
+    problems.FalseNegativeDesign(
+        "test_q8_avoiding_pairs_when_most_futures_are_held_out_or_none",
+        lambda: _visible().design_conditioned_law(
+            [(200, 6, 31, 0.7, [0, 1, 2, 3, 5, 6, 8], 60_000), (200, 6, 31, 0.7, [], 200_000)]
+        ),
+    ),
+]
