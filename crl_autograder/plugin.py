@@ -311,26 +311,48 @@ def student(request: pytest.FixtureRequest) -> Student:
 
 
 # -- reports ---------------------------------------------------------------------------------------------------------
-@pytest.hookimpl(hookwrapper=True)
-def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo) -> Any:
-    outcome = yield
-    report = outcome.get_result()
-    if not is_graded(item) or not report.failed or call.excinfo is None:
-        return
-    exc = call.excinfo.value
+def _feedback_text(exc: BaseException) -> str:
+    """What a student reads for a graded test that raised ``exc``."""
     if isinstance(exc, Feedback):
-        text = str(exc)
-    elif isinstance(exc, StudentFailure):
-        text = describe_failure("your code", exc)
-    else:
-        text = (
-            f"Internal grader error ({type(exc).__name__}: {str(exc)[:300]}). This is not your fault: "
-            "please tell the course staff."
-        )
-        if item.config.getoption("--grader-debug"):
-            text += "\n" + str(report.longrepr)
-    report.longrepr = text
-    report.sections = []  # captured output of the grader is not for students
+        return str(exc)
+    if isinstance(exc, StudentFailure):
+        return describe_failure("your code", exc)
+    return (
+        f"Internal grader error ({type(exc).__name__}: {str(exc)[:300]}). This is not your fault: "
+        "please tell the course staff."
+    )
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo) -> pytest.TestReport | None:
+    """A graded test's failure report carries only the feedback text (no traceback: it would show the grader's
+    code, and the captured output of the grader is not for students).
+
+    Built here, instead of rewriting pytest's report afterwards, because pytest's own failure report parses the
+    source of every traceback entry: for a submission that fails most tests (the stubs, a half-finished one) that
+    was 40% of the grading's CPU time."""
+    if not is_graded(item) or call.excinfo is None or isinstance(call.excinfo.value, pytest.skip.Exception):
+        return None
+    exc = call.excinfo.value
+    text = _feedback_text(exc)
+    if not isinstance(exc, (Feedback, StudentFailure)) and item.config.getoption("--grader-debug"):
+        report = pytest.TestReport.from_item_and_call(item, call)  # with the grader's traceback
+        report.longrepr = f"{text}\n{report.longrepr}"
+        report.sections = []
+        return report
+    return pytest.TestReport(
+        nodeid=item.nodeid,
+        location=item.location,
+        keywords={name: 1 for name in item.keywords},
+        outcome="failed",
+        longrepr=text,
+        when=call.when,
+        sections=[],
+        duration=call.duration,
+        start=call.start,
+        stop=call.stop,
+        user_properties=item.user_properties,
+    )
 
 
 def _record(config: pytest.Config, report: pytest.TestReport) -> None:
