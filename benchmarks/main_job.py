@@ -3,9 +3,11 @@
     python benchmarks/main_job.py compare --seeds 0 0   # old (33407d2) vs new COMPARE, alternating, per seed
     python benchmarks/main_job.py one --key search --config n_steps=1000,lr=0.006 --config ... [--seeds 0 1 2]
     python benchmarks/main_job.py one --key quick --settings n_trajectories=3000 --config n_steps=500
+    python benchmarks/main_job.py one --key fast_preset --base l2:fast --settings n_trajectories=2000 --config ""
 
 ``one`` runs today's tree with each ``--config`` (changes to its ``COMPARE``, ``name=value,...``; empty: ``COMPARE``
-itself) and ``--settings`` (changes to ``CompareSettings``), appending the runs to the key ``--key``. The searches,
+itself; with ``--base p:preset`` changes to ``resolve_config(p, preset)`` instead) and ``--settings`` (changes to
+``CompareSettings``), appending the runs to the key ``--key``. The searches,
 quick runs and the Pareto front of the results file were made this way; the commands are in its ``commands`` list.
 
 Every run is one child process (``python -c``, one torch thread) doing what ``crl-compare --quiet`` does
@@ -44,7 +46,8 @@ torch.set_num_threads(1)
 from crl_compare import cli
 from scaffolding import config as C
 spec = json.loads(sys.argv[1])
-cfg = C.COMPARE if spec["config"] is None else dataclasses.replace(C.COMPARE, **spec["config"])
+base = C.COMPARE if spec.get("base") is None else C.resolve_config(*spec["base"])
+cfg = base if spec["config"] is None else dataclasses.replace(base, **spec["config"])
 cfg = dataclasses.replace(cfg, seed=spec["seed"], n_threads=1)
 settings = cli.CompareSettings(quiet=True, **spec.get("settings", {}))
 t1 = time.perf_counter()
@@ -68,9 +71,12 @@ def extract(commit: str, directory: Path) -> Path:
     return directory
 
 
-def run_one(tree: Path, config: dict | None, seed: int, settings: dict | None = None, label: str = "") -> dict:
-    """One child run of ``crl_compare.cli.run`` from ``tree`` (its ``COMPARE`` changed by ``config``)."""
-    spec = {"config": config, "seed": seed, "settings": settings or {}}
+def run_one(
+    tree: Path, config: dict | None, seed: int, settings: dict | None = None, label: str = "", base: list | None = None
+) -> dict:
+    """One child run of ``crl_compare.cli.run`` from ``tree`` (its ``COMPARE``, or ``resolve_config(*base)``, changed
+    by ``config``)."""
+    spec = {"config": config, "seed": seed, "settings": settings or {}, "base": base}
     env = dict(os.environ, PYTHONPATH=str(tree), OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
     load_before = os.getloadavg()
     wall = time.perf_counter()
@@ -92,6 +98,7 @@ def run_one(tree: Path, config: dict | None, seed: int, settings: dict | None = 
         seed=seed,
         settings=settings or {},
         changes=config,
+        base=base,
         wall_seconds=wall,
         cpu_seconds=(after.children_user - usage.children_user) + (after.children_system - usage.children_system),
         load_before=load_before,
@@ -190,6 +197,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
     parser.add_argument("--settings", default="", help="one: CompareSettings changes, name=value,...")
     parser.add_argument("--key", default=None, help="one: the key the runs are saved under")
+    parser.add_argument(
+        "--base",
+        default=None,
+        help="one: PARAMETRISATION:PRESET, start from resolve_config(p, preset) instead of COMPARE (e.g. l2:fast)",
+    )
     args = parser.parse_args(argv)
     if args.mode == "pareto":
         save("pareto", pareto(json.loads(OUT.read_text())))
@@ -215,9 +227,11 @@ def main(argv: list[str] | None = None) -> int:
         elif args.mode == "one":
             settings = parse_changes(args.settings)
             out = []
-            for text in args.config:
+            for text in args.config or [""]:
                 for seed in args.seeds:
-                    out.append(run_one(new_tree, parse_changes(text), seed, settings, label=text or "COMPARE"))
+                    base = args.base.split(":") if args.base else None
+                    label = (f"{args.base} " if base else "") + (text or ("" if base else "COMPARE"))
+                    out.append(run_one(new_tree, parse_changes(text), seed, settings, label=label.strip(), base=base))
             data = json.loads(OUT.read_text()) if OUT.exists() else {}
             key = args.key or "search"
             save(key, data.get(key, []) + out)
