@@ -67,11 +67,13 @@ def check_batch(
         if isinstance(values, torch.Tensor):
             values = values.detach().cpu().numpy()
         arr = np.asarray(values)
-        if arr.ndim != 1 or not np.issubdtype(arr.dtype, np.integer):
+        if arr.ndim != 1 or arr.dtype.kind not in "iu":  # kind "i" / "u": np.issubdtype(dtype, np.integer)
             raise ValueError(f"{name} must be a 1-D integer array, got shape {arr.shape} and dtype {arr.dtype}")
-        if arr.size and (arr.min() < 0 or arr.max() >= upper[kind]):
+        checked = arr.astype(np.int64)
+        # one pass for both bounds: a negative value is >= 2**63 as uint64 (as is a uint64 beyond int64's range)
+        if arr.size and checked.view(np.uint64).max() >= upper[kind]:
             raise ValueError(f"{name} must lie in [0, {upper[kind]}), got values in [{arr.min()}, {arr.max()}]")
-        out.append(arr.astype(np.int64))
+        out.append(checked)
     if len({len(x) for x in out}) > 1 or not out or len(out[0]) == 0:
         raise ValueError(f"{', '.join(arrays)} must be (B,) arrays of one length B >= 1, got {[len(x) for x in out]}")
     if gamma is not None and not 0.0 <= float(gamma) < 1.0:
