@@ -260,6 +260,9 @@ def get_submission(config: pytest.Config) -> Submission:
         st.submission = Submission(
             st.directory, label=st.impl, limits=limits, confine_mode=config.getoption("--grader-confine")
         )
+        # the collected tests' modules, in the order they run, so that the fork server can load their libraries early
+        modules = [QUESTION_MODULES[g.question] for g in st.tests.values()]
+        st.submission.upcoming = list(dict.fromkeys(modules))
     return st.submission
 
 

@@ -274,6 +274,16 @@ class _ForkedKeeper:
         assert self.returncode is not None
         return self.returncode
 
+    def wait_ended(self, timeout: float | None = None) -> None:
+        """Wait until the keeper has ended, at most ``timeout`` seconds, without its wait status (``Worker.stop``):
+        its pidfd turns readable when it exits, while the status waits for the server, which may be busy
+        importing a library for the next module."""
+        if self.returncode is None and self._pidfd is not None:
+            select.select([self._pidfd], [], [], timeout)
+        elif self.returncode is None:
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                self.wait(timeout)
+
     def send_signal(self, sig: int) -> None:
         if self.poll() is not None:
             return
@@ -298,6 +308,9 @@ class ForkServer:
         grader module in memory before any submission runs."""
         self.drop = drop
         self.broken = False
+        #: The modules the grader will ask for in this session (``Submission.upcoming``): when idle, the server loads
+        #: the libraries they need before they are asked for.
+        self.upcoming: list[str] = []
         self.lock = threading.Lock()  # one request and its answer at a time (a class run's threads share a server)
         self.control, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
         settings = {"path": python_path, "eager": eager}
@@ -325,6 +338,7 @@ class ForkServer:
         self = cls.__new__(cls)
         self.control, self.limits, self.drop, self.broken, self.proc = control, limits, drop, False, None
         self.lock = threading.Lock()
+        self.upcoming = []  # a shared server has loaded everything already
         return self
 
     def new_client(self) -> socket.socket:
@@ -370,6 +384,7 @@ class ForkServer:
             "env": _environment(home),
             "settings": settings,
             "cpu_seconds": self.limits.cpu_seconds,
+            "upcoming": self.upcoming,
         }
         try:
             with self.lock:
@@ -493,21 +508,25 @@ class Worker:
     def stop(self) -> None:
         """End the worker and everything it started: SIGTERM to the keeper, which kills its tree at once (the
         namespace, or every orphan it reaped); then SIGKILL to the process group as a backstop. Close the pipes."""
-        if self.proc is not None:
+        proc = self.proc
+        if proc is not None:
+            # A forked keeper's end is seen on its pidfd: its wait status comes from the fork server, which may be
+            # busy importing a library for the next module, and the status no longer matters here.
+            wait = proc.wait_ended if isinstance(proc, _ForkedKeeper) else proc.wait
             try:
-                self.proc.send_signal(signal.SIGTERM)
-                self.proc.wait(timeout=2)
+                proc.send_signal(signal.SIGTERM)
+                wait(timeout=2)
             except (ProcessLookupError, subprocess.TimeoutExpired):
                 pass
-            for kill in (lambda: os.killpg(self.proc.pid, signal.SIGKILL), self.proc.kill):
+            for kill in (lambda: os.killpg(proc.pid, signal.SIGKILL), proc.kill):
                 try:
                     kill()
                 except (ProcessLookupError, PermissionError):
                     pass
-            try:
-                self.proc.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                pass
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                wait(timeout=5)
+            if isinstance(proc, _ForkedKeeper):
+                proc._close()
         for fd in (getattr(self, "req_w", None), getattr(self, "resp_r", None)):
             if fd is not None:
                 try:
@@ -672,6 +691,9 @@ class Submission:
         self.fork_servers: dict[bool, ForkServer] = {}
         self._shared_failed = False
         self.use_fork_server = os.environ.get(FORK_SERVER_ENV, "1") != "0" and hasattr(socket, "send_fds")
+        #: The modules this session's tests will call (set by the plugin after collection): the fork server loads
+        #: what they need while it is idle (``worker._fork_server``).
+        self.upcoming: list[str] = []
 
     def fork_server(self, drop: bool) -> ForkServer:
         """The live fork server for workers with (``drop``) or without the uid of nobody, started on first use and
@@ -714,6 +736,8 @@ class Submission:
         return ForkServer.connect(control, self.limits, drop)
 
     def worker(self, module: str) -> Worker:
+        for server in self.fork_servers.values():
+            server.upcoming = [m for m in self.upcoming if m not in self.workers and m != module]
         if module not in self.workers:
             self.workers[module] = Worker(
                 self.directory or "/nonexistent", module, self.root, self.limits, self.drop, self.confine_mode,

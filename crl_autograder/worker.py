@@ -439,6 +439,10 @@ def _preload_tiers(text: str) -> None:
                 __import__(name)
 
 
+#: A server with nothing to do for this long loads what the session's next modules need (``_fork_server``).
+IDLE_PRELOAD_SECONDS = 0.2
+
+
 def _fork_server(control_fd: int) -> None:
     """Serve fork requests on ``control_fd`` and on every client socket added through it (``SOCK_SEQPACKET``).
 
@@ -446,6 +450,11 @@ def _fork_server(control_fd: int) -> None:
       one server shared by the submissions of a class run, each pytest process on its own socket).
     - A spawn request (JSON) with four file descriptors (request pipe, response pipe, status pipe, log file): fork a
       keeper, answer ``{"pid": ...}``, and when the keeper ends write its wait status (4 bytes) to the status pipe.
+
+    A spawn request names the modules still to come in its session (``"upcoming"``). When no request has arrived for
+    ``IDLE_PRELOAD_SECONDS``, the server imports what those modules need (``_preload_for_module``): the grader is then
+    waiting on a numpy-only keeper, so torch loads beside that work instead of delaying the first torch question. A
+    session that asks for no such module (``-k q2``) loads nothing more.
 
     It ends when every client has closed its socket (or the grader dies: the death signal it armed)."""
     import select
@@ -463,9 +472,15 @@ def _fork_server(control_fd: int) -> None:
     status_fds: dict[int, int] = {}  # keeper pid -> the write end of its status pipe
     owners: dict[int, Any] = {}  # keeper pid -> the client that asked for it
     server_pid = os.getpid()
+    upcoming: tuple[str, list[str]] | None = None  # (submission folder, modules) to preload when idle
     clients[0].sendall(json.dumps({"ready": True}).encode())
     while clients:
-        readable, _, _ = select.select([*clients, wake_r], [], [])
+        readable, _, _ = select.select([*clients, wake_r], [], [], IDLE_PRELOAD_SECONDS if upcoming else None)
+        if not readable and upcoming:
+            for module in upcoming[1]:
+                _preload_for_module(upcoming[0], module)
+            upcoming = None
+            continue
         if wake_r in readable:
             with contextlib.suppress(BlockingIOError):
                 while os.read(wake_r, 4096):
@@ -504,6 +519,8 @@ def _fork_server(control_fd: int) -> None:
                 continue
             req_r, resp_w, status_w, log_fd = fds
             _preload_for_module(request["submission_dir"], request["module"])
+            if isinstance(request.get("upcoming"), list) and request["upcoming"]:
+                upcoming = (request["submission_dir"], [str(m) for m in request["upcoming"]])
             sys.stdout.flush(), sys.stderr.flush()
             pid = os.fork()
             if pid == 0:  # the keeper: nothing of the server's may stay reachable from here

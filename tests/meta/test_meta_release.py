@@ -47,7 +47,6 @@ POOL = ThreadPoolExecutor(max_workers=8)
 def started(release, tmp_path_factory) -> dict[str, Future]:
     base = tmp_path_factory.mktemp("runs")
     return {
-        "student": POOL.submit(_student_release_runs, release, base / "student"),
         "correct": POOL.submit(_bundle_run, release, base / "correct", "correct"),
         "broken": POOL.submit(_bundle_run, release, base / "broken", "broken"),
         "readme": POOL.submit(_readme_runs, release, base / "clone"),
@@ -77,38 +76,18 @@ def _points(json_path) -> dict:
     return res, per
 
 
-def _student_release_runs(release: Path, tmp_path: Path) -> dict:
-    """The student release's visible tests on the reference (without solutions/), then on the stubs as shipped."""
-    tmp_path.mkdir(parents=True)
-    student = release / "student"
-    copy = tmp_path / "reference"
-    shutil.copytree(SOLUTIONS, copy, ignore=shutil.ignore_patterns("__pycache__"))
-    out, out2 = tmp_path / "r.json", tmp_path / "r2.json"
-    common = [sys.executable, "-m", "pytest", "tests/questions", "-q", "-p", "no:cacheprovider"]
-    with ThreadPoolExecutor(2) as both:
-        solved = both.submit(
-            run,
-            common + [f"--impl={copy}", f"--gradescope-json={out}"],
-            cwd=student,
-            capture_output=True,
-            text=True,
-            env=ENV,
-        )
-        stubs = both.submit(
-            run, common + [f"--gradescope-json={out2}"], cwd=student, capture_output=True, text=True, env=ENV
-        )
-        return {"proc": solved.result(), "out": out, "stubs": stubs.result(), "out2": out2}
-
-
 def test_meta_student_release_runs_its_visible_tests_without_solutions(started):
-    runs = started["student"].result()
-    proc = runs["proc"]
-    res, per = _points(runs["out"])
+    """The visible tests of the release, run by the README's commands (``_readme_runs``): the reference dropped into
+    the release's assignment/ (no solutions/ anywhere) gets full marks on every question, the stubs as shipped 0, and
+    both runs hold the same visible tests."""
+    runs = started["readme"].result()
+    assert runs["installed"].returncode == 0, runs["installed"].stdout[-2000:] + runs["installed"].stderr[-2000:]
+    proc = runs["solved"]
+    res, per = _points(runs["solved_json"])
     assert proc.returncode == 0, proc.stdout[-3000:]
     assert all(t["visibility"] == "visible" for t in res["tests"])
     assert all(score == full for score, full in per.values()), per
-    # the stubs as shipped: zero, and the run completes
-    res2, _ = _points(runs["out2"])
+    res2, _ = _points(runs["stubs_json"])
     assert res2["score"] == 0 and len(res2["tests"]) == len(res["tests"])
 
 
@@ -189,14 +168,14 @@ def _readme_runs(release: Path, tmp_path: Path) -> dict:
             timeout=900,
         )
 
-    runs = {"installed": sh(setup)}
+    runs = {"installed": sh(setup), "stubs_json": tmp_path / "stubs.json", "solved_json": tmp_path / "solved.json"}
     if runs["installed"].returncode != 0:
         return runs
-    runs["stubs"] = sh("pytest -q -p no:cacheprovider tests/questions")
+    runs["stubs"] = sh(f"pytest -q -p no:cacheprovider tests/questions --gradescope-json={runs['stubs_json']}")
     for path in Path(SOLUTIONS).glob("*.py"):
         if (clone / "assignment" / path.name).exists():
             shutil.copyfile(path, clone / "assignment" / path.name)
-    runs["solved"] = sh("pytest -q -p no:cacheprovider tests/questions")
+    runs["solved"] = sh(f"pytest -q -p no:cacheprovider tests/questions --gradescope-json={runs['solved_json']}")
     runs["compare"] = sh("crl-compare --help")
     return runs
 
