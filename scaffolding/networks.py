@@ -28,16 +28,25 @@ def mlp(sizes: list[int]) -> nn.Sequential:
     return nn.Sequential(*layers)
 
 
-def _first_layer(layer: nn.Linear, *indices: torch.Tensor) -> torch.Tensor:
+def _first_layer(layer: nn.Linear, *indices: torch.Tensor, columns: torch.Tensor | None = None) -> torch.Tensor:
     """``layer`` applied to concatenated one-hot inputs, given as the indices into ``layer``'s input (each part's
     offset already added): the sum of those columns of the weight, then the bias, ``(B, out)``. These are the values
     of ``layer(one_hot_concatenation)`` (the product's nonzero terms, summed in its order, then the bias); the
-    gradient reaches only the columns used."""
-    columns = layer.weight.t().contiguous()  # (in, out): column k of the weight as a contiguous row
+    gradient reaches only the columns used. ``columns``: ``layer.weight.t().contiguous()`` if the caller has it."""
+    if columns is None:
+        columns = layer.weight.t().contiguous()  # (in, out): column k of the weight as a contiguous row
     out = torch.index_select(columns, 0, indices[0])
     for index in indices[1:]:
         out = out.add_(torch.index_select(columns, 0, index))
     return out.add_(layer.bias)
+
+
+def _rest(net: nn.Sequential, x: torch.Tensor) -> torch.Tensor:
+    """``net[1:](x)``: the layers after the first, called in turn (the same modules and values, without building the
+    ``nn.Sequential`` that slicing makes on every call)."""
+    for layer in list(net._modules.values())[1:]:
+        x = layer(x)
+    return x
 
 
 def _check_sizes(parametrisation: str, sizes: dict[str, Any], n_hidden: Any) -> None:
@@ -143,9 +152,9 @@ class CriticBase(nn.Module):
         S, A = self.n_states, self.n_actions
         if states.numel() > S * A:
             every_state = torch.arange(S).repeat_interleave(A)
-            table = self.phi_net[1:](_first_layer(self.phi_net[0], every_state, S + torch.arange(A).repeat(S)))
+            table = _rest(self.phi_net, _first_layer(self.phi_net[0], every_state, S + torch.arange(A).repeat(S)))
             return torch.index_select(table, 0, states * A + actions)
-        return self.phi_net[1:](_first_layer(self.phi_net[0], states, S + actions))
+        return _rest(self.phi_net, _first_layer(self.phi_net[0], states, S + actions))
 
     def psi(self, goals: torch.Tensor) -> torch.Tensor:
         """Goal representation ``psi(g)``, ``(B, d)`` (``inner_product`` and ``l2`` only): ``psi_net(onehot(g))``."""
@@ -153,9 +162,9 @@ class CriticBase(nn.Module):
             raise ValueError("the mlp critic has no representations phi, psi; use inner_product or l2")
         goals = self._check_indices(goals, "goals", self.n_states)
         if goals.numel() > self.n_states:
-            table = self.psi_net[1:](_first_layer(self.psi_net[0], torch.arange(self.n_states)))
+            table = _rest(self.psi_net, _first_layer(self.psi_net[0], torch.arange(self.n_states)))
             return torch.index_select(table, 0, goals)
-        return self.psi_net[1:](_first_layer(self.psi_net[0], goals))
+        return _rest(self.psi_net, _first_layer(self.psi_net[0], goals))
 
     def mlp_logits(self, states: torch.Tensor, actions: torch.Tensor, goals: torch.Tensor) -> torch.Tensor:
         """``mlp`` logits of aligned triples, ``(B,)``: ``net([onehot(s), onehot(a), onehot(g)])``."""
@@ -172,10 +181,11 @@ class CriticBase(nn.Module):
         states, actions = self._check_pairs(states, actions)
         goals = self._check_indices(goals, "goals", self.n_states)
         S, A = self.n_states, self.n_actions
-        first, rest = self.net[0], self.net[1:]
-        h_sa = _first_layer(first, states, S + actions)  # (B, h): W_sa x_sa + b
-        h_g = torch.index_select(first.weight.t(), 0, S + A + goals)  # (B', h): W_g x_g
-        return rest(h_sa[:, None, :] + h_g[None, :, :]).squeeze(-1)
+        first = self.net[0]
+        columns = first.weight.t().contiguous()  # (S + A + S, h), one copy for both halves
+        h_sa = _first_layer(first, states, S + actions, columns=columns)  # (B, h): W_sa x_sa + b
+        h_g = torch.index_select(columns, 0, S + A + goals)  # (B', h): W_g x_g
+        return _rest(self.net, h_sa[:, None, :] + h_g[None, :, :]).squeeze(-1)
 
     @torch.no_grad()
     def logit_table(self) -> np.ndarray:

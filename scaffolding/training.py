@@ -99,7 +99,7 @@ def train_critic(
     log: dict[str, list] = {"step": [], "loss": [], "logit_pos": [], "logit_neg": [], "accuracy": []}
     start = time.perf_counter()
     try:
-        critic, optimiser, schedule = _new_critic(module, config, n_states, n_actions)
+        critic, optimiser, rate = _new_critic(module, config, n_states, n_actions)
         # disable=None: tqdm stays quiet when stderr is not a terminal (CI logs).
         steps = tqdm(
             range(config.n_steps), disable=None if progress else True, desc=f"critic ({config.parametrisation})"
@@ -111,7 +111,8 @@ def train_critic(
             optimiser.zero_grad(set_to_none=True)
             value.backward()
             optimiser.step()
-            schedule.step()
+            for group in optimiser.param_groups:
+                group["lr"] = rate(step + 1)
             _append(log, step, value, batch_statistics(logits))
     finally:
         if config.n_threads is not None:
@@ -123,8 +124,10 @@ def train_critic(
 
 
 def _new_critic(module: types.ModuleType, config: TrainingConfig, n_states: int, n_actions: int) -> tuple:
-    """``(critic, optimiser, schedule)``: the student's ``Critic`` with weights seeded by ``config.seed`` (without
-    touching the caller's torch RNG), Adam, and the linear decay from ``lr`` to ``lr * final_lr_fraction``."""
+    """``(critic, optimiser, rate)``: the student's ``Critic`` with weights seeded by ``config.seed`` (without
+    touching the caller's torch RNG), Adam, and ``rate(k)``, the learning rate of step ``k``: the linear decay from
+    ``lr`` to ``lr * final_lr_fraction`` (the value ``LambdaLR`` would set, ``lr * (1 - (1 - fraction) k / last)``,
+    written into the optimiser's groups by the loop, without the scheduler's per-step bookkeeping)."""
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(config.seed)
         critic = module.Critic(
@@ -132,9 +135,13 @@ def _new_critic(module: types.ModuleType, config: TrainingConfig, n_states: int,
         )
     optimiser = _adam(critic.parameters(), config.lr)
     fraction, last = config.final_lr_fraction, max(1, config.n_steps - 1)
-    schedule = torch.optim.lr_scheduler.LambdaLR(optimiser, lambda k: 1.0 - (1.0 - fraction) * k / last)
+    base = float(config.lr)
+
+    def rate(k: int) -> float:
+        return base * (1.0 - (1.0 - fraction) * k / last)
+
     critic.train()
-    return critic, optimiser, schedule
+    return critic, optimiser, rate
 
 
 def _adam(parameters: Any, lr: float) -> torch.optim.Adam:
