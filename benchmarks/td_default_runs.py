@@ -5,8 +5,10 @@ with the Monte Carlo table beside it), against the exact optimal ratio ``log(Q* 
 The numbers of lecture_notes/06_td.md, Sec. 6.8 (Pearson, mean absolute error, reach, seconds) come from here.
 
 Run: ``OMP_NUM_THREADS=1 python benchmarks/td_default_runs.py --seed 0`` (and 1, 2); each merges its record into
-``benchmarks/results/td_default_runs.json`` with the machine's load average at the start and the end (the course
-machine: 2 cores shared with other jobs, no GPU, one torch thread, so the seconds are upper bounds).
+``benchmarks/results/td_default_runs.json`` with the wall and CPU seconds (after the imports) and the machine's load
+average at the start and the end (the course machine: 2 cores shared with other jobs, no GPU, one torch thread, so
+the wall seconds are upper bounds). ``benchmarks/td_main_job.py`` times the whole ``crl-compare --method td``
+command, an old commit against this tree.
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ OUT = Path(__file__).resolve().parent / "results" / "td_default_runs.json"
 def run(seed: int) -> dict:
     torch.set_num_threads(1)
     load_start = os.getloadavg()[0]
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     env = gridworlds.make("four_rooms")
     pi = gridworlds.uniform_policy(env.n_states, env.n_actions)
     data = gridworlds.collect_trajectories(env, pi, 30_000, 100, seed)
@@ -50,6 +52,7 @@ def run(seed: int) -> dict:
         seed=seed,
         n_steps=config.n_steps,
         wall_seconds=time.perf_counter() - t0,
+        cpu_seconds=time.process_time() - cpu0,
         load_average=[load_start, os.getloadavg()[0]],
         machine="2 cores (shared), 24 GiB, no GPU, Python 3.11, one torch thread",
     )

@@ -149,7 +149,9 @@ COMPARE = TrainingConfig(
 #: Polyak-lagged step at a time, so the logits of far goals converge last. Measured on four_rooms, gamma 0.9, 30 000
 #: uniform trajectories of 100 steps, seed 0: at 3000 steps the weighted Pearson with the exact log(Q* / q) is already
 #: 0.976 and greedy reach 99.5%, but the logits sit 3.3 nats below the truth on average (far goals up to 4.3); at
-#: 12 000 steps Pearson 0.975, reach 100%, mean absolute error 0.11 (max 0.35), 17 s of training on one thread.
+#: 12 000 steps Pearson 0.975, reach 100%, mean absolute error 0.11 (max 0.35), 13.0-13.6 s of training on one
+#: thread (benchmarks/results/td_default_runs.json, seeds 0-2, load 1.4-1.7; the whole crl-compare --method td
+#: command 24-25 s, td_main_job.json).
 TD = TDConfig()
 
 
