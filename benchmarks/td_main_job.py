@@ -9,7 +9,8 @@ Each run is one child process running ``crl-compare --method td --quiet --out DI
 run: the child's wall and CPU seconds (imports, data, training, exact side and the figure: what a user waits for),
 the seconds the run reports (``train_seconds``: the TD loop; ``total_seconds``: everything after the imports), the
 load average before and after, the metrics, and a hash of the learned tables (old and new must agree bit for bit:
-the speed-ups do not change the arithmetic). Results go to ``results/td_main_job.json``.
+the speed-ups do not change the arithmetic). Each session is appended to ``results/td_main_job.json`` under its thread
+setting.
 
 On a machine shared with other jobs the wall seconds are upper bounds; compare the CPU seconds of runs that alternate.
 """
@@ -102,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
         "machine": machine(),
     }
     data = json.loads(OUT.read_text()) if OUT.exists() else {}
-    data[f"threads_{result['threads']}".replace(" ", "_")] = result
+    data.setdefault(f"threads_{result['threads']}".replace(" ", "_"), []).append(result)  # every session kept
     OUT.write_text(json.dumps(data, indent=2) + "\n")
     print(f"tables identical: {result['tables_identical']}; new / old: {result['new_over_old']}")
     return 0 if result["tables_identical"] else 1

@@ -47,9 +47,10 @@ def train_mc(dataset: Any, gamma: float, config: TDConfig = TD) -> np.ndarray:
         delta = np.minimum(rng.geometric(1.0 - gamma, size=B), T)
         i = rng.integers(n_traj, size=B)
         t = (rng.random(B) * (T - delta + 1)).astype(np.int64)
-        # L[i, j] = f(s_i, a_i, g_j) by one gather from the flat table (its backward is a single index_add)
+        # L[i, j] = f(s_i, a_i, g_j) by one gather from the flat table (torch.take: the values of flat[index] and,
+        # backward, the same accumulation in index order, a little faster than advanced indexing)
         rows = (states[i, t] * A + actions[i, t]) * S
-        logits = flat[torch.from_numpy(rows[:, None] + states[i, t + delta][None, :])]  # (B, B)
+        logits = torch.take(flat, torch.from_numpy(rows[:, None] + states[i, t + delta][None, :]))  # (B, B)
         diagonal = torch.diagonal(logits)
         negatives = F.softplus(logits).sum() - F.softplus(diagonal).sum()
         loss = F.softplus(-diagonal).mean() + negatives / (B * (B - 1))
