@@ -196,8 +196,8 @@ It writes `compare/metrics.json`, `compare/comparison.png`, `compare/tables.npz`
 in a browser: click a cell, pick an action and a goal). The default run trains on 3 million transitions (30,000
 trajectories of 100 steps): measured on the course's 2-core, no-GPU machine, it took 37-49 s there, shared with
 other jobs (`benchmarks/results/main_job.json` in the course repository; expect several times longer on a busy
-machine). `--n-trajectories 3000 --n-steps 500` gives a rough answer in 18 s of CPU time. Both use one torch
-thread; no GPU is needed.
+machine). `--n-trajectories 3000 --n-steps 700 --batch-size 256 --lr 0.006` gives a rough answer (excess loss
+6.4-6.6% over three seeds) in 8-10 s of CPU time. Both use one torch thread; no GPU is needed.
 The figures of the written report come from a default and a quick run (see `REPORT.md`).
 `crl-compare --help` lists the settings (the training settings are the fields of
 `scaffolding.config.TrainingConfig`). Once Q7 works, `crl-compare --impl assignment --method td` does the same for

@@ -97,10 +97,10 @@ class TDConfig:
 #: 0.966, l2 0.975; excess loss 1.9%, 1.5%, 2.3%.
 #:
 #: ``fast``: a few seconds for tests and figures, rougher logits. Measured on four_rooms (gamma 0.9, 2000 x 100 uniform
-#: trajectories, seed 0; benchmarks/main_job.py, results/main_job.json ``fast_preset``, one thread on the shared
-#: 2-core machine): Pearson mlp 0.900, inner_product 0.926, l2 0.926; excess loss 6.5%, 4.7%, 7.2% (l2 seeds 1, 2:
-#: 7.7%, 6.8%), 2.4-3.6 s of training each. ``l2`` takes 500 steps: at 400 its excess loss was 8.3% (seeds 0-2:
-#: 8.3%, 8.6%, 8.2%), above the 8% target of issue 21.
+#: trajectories, seed 0; benchmarks/main_job.py, results/main_job.json ``fast_preset``, one thread): Pearson mlp
+#: 0.900, inner_product 0.926, l2 0.926; excess loss 6.5%, 4.7%, 7.2% (l2 seeds 1, 2: 7.7%, 6.8%), 2.4-3.6 s of
+#: training each. ``l2`` takes 500 steps: at 400 its excess loss was 8.3% (seeds 0-2: 8.3%, 8.6%, 8.2%), above the
+#: 8% that a quick run may lose.
 #:
 #: ``grader``: the graded training runs of Q3 on the 3x3 open grid (gamma 0.7), a few seconds each inside a worker;
 #: the measured correlations, offsets and excess losses against their pass thresholds are in tests/GRADER_NOTES.md

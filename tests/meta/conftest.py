@@ -1,6 +1,7 @@
 """The meta-tests' scheduling (``meta_harness``): every selected test says which gradings it will need
-(``planned_gradings(item)`` in its module), and they all start in the background when collection ends; the tests
-that only read such results run last, so that the others' own subprocesses overlap with the gradings."""
+(``planned_gradings(item)`` in its module) and which other long runs (``planned_runs(item)``), and they all start in
+the background when collection ends; the tests that only read gradings run last, so that the others' own
+subprocesses overlap with the gradings."""
 
 from __future__ import annotations
 
@@ -25,6 +26,10 @@ def pytest_collection_finish(session: pytest.Session) -> None:
         import meta_harness
 
         meta_harness.prefetch(planned)
+    # other long runs (``planned_runs(item)`` in a test module: a list of starters), started once each
+    for item in session.items:
+        for start in getattr(getattr(item, "module", None), "planned_runs", lambda _item: [])(item):
+            start()
 
 
 def pytest_terminal_summary(terminalreporter, exitstatus, config) -> None:

@@ -42,8 +42,11 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 QUESTIONS = os.path.join(REPO, "tests", "questions")
@@ -430,6 +433,22 @@ def grade_many(gradings: list[Grading]) -> list[dict]:
     """Grade several at once (two at a time on two cores); their results in the same order."""
     prefetch(gradings)
     return [graded(g) for g in gradings]
+
+
+# -- other long runs of the meta-tests, started when collection ends ------------------------------------------------
+_BACKGROUND: dict[str, Future] = {}
+_POOL = ThreadPoolExecutor(max_workers=8, thread_name_prefix="meta-background")
+
+
+def background(key: str, fn: Callable[[], Any]) -> Future:
+    """``fn()`` started once per run in a thread (its subprocesses take lanes through ``run``); the same future for
+    every caller of ``key``. A test module lists its long runs in ``planned_runs(item)`` (``conftest.py`` starts them
+    when collection ends), so a chain of subprocesses such as the release's install runs beside the other tests
+    instead of after them."""
+    with _LOCK:
+        if key not in _BACKGROUND:
+            _BACKGROUND[key] = _POOL.submit(fn)
+        return _BACKGROUND[key]
 
 
 def timings() -> list[dict]:

@@ -23,7 +23,9 @@ def test_meta_class_rehearsal_small(tmp_path):
     cmd = [sys.executable, os.path.join(REPO, "benchmarks", "class_rehearsal.py"), "--size", "30", "--jobs", "2"]
     cmd += ["--questions", "q2", "q6", "--max-mistakes", "3", "--out", str(out), "--keep"]
     env = dict(os.environ, OMP_NUM_THREADS="1")
-    proc = run(cmd, capture_output=True, text=True, timeout=900, env=env, lanes=2)  # --jobs 2: both harness lanes
+    # One lane although crl-grade runs --jobs 2: the rehearsal's calibration, kill and rerun leave cores idle (it used
+    # 66 CPU seconds in 78 s of wall time on 17 Dec 2026), so holding both lanes kept a core unused.
+    proc = run(cmd, capture_output=True, text=True, timeout=900, env=env, lanes=1)
     assert (out / "report.json").exists(), proc.stdout[-2000:] + proc.stderr[-3000:]
     report = json.loads((out / "report.json").read_text())
     assert report["mismatches"] == [], report["mismatches"]

@@ -22,8 +22,11 @@ pytestmark = pytest.mark.meta
 BY_ID = {m.id: m for m in CATALOGUE + ALTERNATIVES}
 SOLUTION = Grading(impl=submission_path("solutions"))
 STUBS = Grading(impl=submission_path("assignment"))
-#: The questions that ``test_meta_mistakes_cost_only_their_own_question`` checks.
-TWO_MISTAKES_QUESTIONS = ("q1", "q2", "q3", "q4", "q5", "q6", "q8")
+#: The questions that ``test_meta_mistakes_cost_only_their_own_question`` checks: all but Q7, whose training is most
+#: of a run (a question added to the registry joins by itself).
+TWO_MISTAKES_QUESTIONS = tuple(q for q in QUESTION_POINTS if q != "q7")
+#: The two questions of that test's submission that carry a mistake.
+TWO_MISTAKES_WRONG = ("q1", "q6")
 DETERMINISM_MUTANT, DETERMINISM_QUESTIONS = "q2-uniform-marginal", ("q1", "q2", "q5")
 #: The reference with torch at 2 threads: in the grader (OMP/MKL/OPENBLAS) and in each torch module's worker.
 TWO_THREADS = (("MKL_NUM_THREADS", "2"), ("OMP_NUM_THREADS", "2"), ("OPENBLAS_NUM_THREADS", "2"))
@@ -142,8 +145,8 @@ def test_meta_mistakes_cost_only_their_own_question():
     class rehearsal of 17 Dec found that it did). Q7, the extra credit that trains for most of a run, is left out."""
     res = graded(Grading(two_mistakes(), TWO_MISTAKES_QUESTIONS))
     per = res["_per_question"]
-    assert per["q1"][0] < per["q1"][1] and per["q6"][0] < per["q6"][1], per
-    for q in ("q2", "q3", "q4", "q5", "q8"):
+    assert all(per[q][0] < per[q][1] for q in TWO_MISTAKES_WRONG), per
+    for q in set(TWO_MISTAKES_QUESTIONS) - set(TWO_MISTAKES_WRONG):
         assert per[q][0] == per[q][1] == QUESTION_POINTS[q], (q, per)
 
 

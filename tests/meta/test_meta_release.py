@@ -11,12 +11,12 @@ import shutil
 import subprocess
 import sys
 import zipfile
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import Future
 from pathlib import Path
 
 import pytest
 from meta_catalogue import SOLUTIONS
-from meta_harness import REPO, RUN_DIR, Grading, graded, run, submission_path
+from meta_harness import REPO, RUN_DIR, Grading, background, graded, run, submission_path
 
 from crl_autograder import QUESTION_POINTS
 
@@ -26,9 +26,8 @@ REPO_PATH = Path(REPO)
 OTHER_OWNERS = ("lecture_notes/", "crl_compare/")
 
 
-@pytest.fixture(scope="module")
-def release(tmp_path_factory):
-    out = tmp_path_factory.mktemp("release")
+def _build_release() -> Path:
+    out = RUN_DIR / "release"
     run(
         [sys.executable, "-m", "instructor.release", "--out", str(out), "--hints", "guided"],
         cwd=REPO,
@@ -39,18 +38,34 @@ def release(tmp_path_factory):
     return out
 
 
-#: The slow runs of this module start together (each in a lane of ``meta_harness``) and the tests wait for theirs.
-POOL = ThreadPoolExecutor(max_workers=8)
+def _release() -> Path:
+    """The release of this run (``--hints guided``), built once."""
+    return background("release", _build_release).result()
+
+
+def _start_runs() -> dict[str, Future]:
+    """The slow runs of this module: the README's commands and the bundle on a correct and a broken submission,
+    each in a thread whose subprocesses take lanes (started when collection ends: ``planned_runs``)."""
+    base = RUN_DIR / "release-runs"
+    return {
+        "correct": background("bundle-correct", lambda: _bundle_run(_release(), base / "correct", "correct")),
+        "broken": background("bundle-broken", lambda: _bundle_run(_release(), base / "broken", "broken")),
+        "readme": background("readme", lambda: _readme_runs(_release(), base / "clone")),
+    }
+
+
+def planned_runs(item: pytest.Item) -> list:
+    return [_start_runs] if "started" in getattr(item, "fixturenames", ()) else []
 
 
 @pytest.fixture(scope="module")
-def started(release, tmp_path_factory) -> dict[str, Future]:
-    base = tmp_path_factory.mktemp("runs")
-    return {
-        "correct": POOL.submit(_bundle_run, release, base / "correct", "correct"),
-        "broken": POOL.submit(_bundle_run, release, base / "broken", "broken"),
-        "readme": POOL.submit(_readme_runs, release, base / "clone"),
-    }
+def release() -> Path:
+    return _release()
+
+
+@pytest.fixture(scope="module")
+def started() -> dict[str, Future]:
+    return _start_runs()
 
 
 def test_meta_release_has_no_solutions_and_no_hidden_tests(release):
