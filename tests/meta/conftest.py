@@ -12,10 +12,21 @@ def _planner(item: pytest.Item):
     return getattr(getattr(item, "module", None), "planned_gradings", None)
 
 
+def _runs(item: pytest.Item):
+    return getattr(getattr(item, "module", None), "planned_runs", lambda _item: [])
+
+
 @pytest.hookimpl(trylast=True)  # after -m/-k deselection
 def pytest_collection_modifyitems(session: pytest.Session, config: pytest.Config, items: list[pytest.Item]) -> None:
-    # The tests that only read planned gradings go last (stable: file order within each group).
-    items.sort(key=lambda item: bool(_planner(item) and _planner(item)(item)))
+    # First the tests that run their own subprocesses here, then those that wait for runs started in the background
+    # (``planned_runs``), and last those that only read planned gradings (stable: file order within each group), so
+    # that the main process is busy while the background work proceeds.
+    def group(item: pytest.Item) -> int:
+        if _planner(item) and _planner(item)(item):
+            return 2
+        return 1 if _runs(item)(item) else 0
+
+    items.sort(key=group)
 
 
 def pytest_collection_finish(session: pytest.Session) -> None:
@@ -28,7 +39,7 @@ def pytest_collection_finish(session: pytest.Session) -> None:
         meta_harness.prefetch(planned)
     # other long runs (``planned_runs(item)`` in a test module: a list of starters), started once each
     for item in session.items:
-        for start in getattr(getattr(item, "module", None), "planned_runs", lambda _item: [])(item):
+        for start in _runs(item)(item):
             start()
 
 

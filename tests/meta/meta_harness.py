@@ -16,9 +16,9 @@ How it runs (the one mechanism every catalogued mistake goes through):
   ``--impl``, results.json, workers and per-question accounting) and exits. No state passes from one submission to
   the next: every child starts from the same untouched parent. What is shared is the 3-4 s of interpreter start,
   imports and test-module loading that a separate process per mutant paid each time.
-- **Lanes.** At most ``JOBS`` (env ``CRL_META_JOBS``, default: the CPU count) gradings or other heavy subprocesses
-  run at once, across the driver and the tests' own subprocesses (``lane()``: one ``flock`` per lane, so it holds
-  across processes). A test's own subprocess gets the next free lane before the driver starts another child.
+- **Lanes.** At most ``JOBS`` (env ``CRL_META_JOBS``, default: the CPU count plus one) gradings or other heavy
+  subprocesses run at once, across the driver and the tests' own subprocesses (``lane()``: one ``flock`` per lane, so
+  it holds across processes). A test's own subprocess gets the next free lane before the driver starts another child.
 - **Prefetch.** ``tests/meta/conftest.py`` asks every collected test for the gradings it will need
   (``planned_gradings(item)`` in its module) and starts them all in one driver in the background; the tests then
   only wait for their results. Whatever is in the catalogue is collected, so new mutants are picked up.
@@ -50,8 +50,10 @@ from typing import Any
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 QUESTIONS = os.path.join(REPO, "tests", "questions")
-#: Gradings (and other heavy subprocesses) at once.
-JOBS = max(1, int(os.environ.get("CRL_META_JOBS", os.cpu_count() or 1)))
+#: Gradings (and other heavy subprocesses) at once: one more than the cores, because several meta-tests hold a lane
+#: while their subprocess waits (time limits, sleepers, a daemon's delay). Measured on 2 cores, 17 Dec 2026: the meta
+#: suite took 285-303 s with 2 lanes and 261 s with 3.
+JOBS = max(1, int(os.environ.get("CRL_META_JOBS", (os.cpu_count() or 1) + 1)))
 ENV = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "PYTHONDONTWRITEBYTECODE": "1"}
 #: Where this run keeps its lanes, its pristine grader and its results (removed at exit).
 RUN_DIR = Path(tempfile.mkdtemp(prefix="crl-meta-run-"))
@@ -126,9 +128,18 @@ def grader_files() -> dict[str, bytes]:
     return files
 
 
-@functools.lru_cache(maxsize=1)
+_PRISTINE_LOCK = threading.Lock()
+
+
 def pristine_grader() -> Path:
-    """The run's one copy of the grader that every non-attacking grading runs from (never written to)."""
+    """The run's one copy of the grader that every non-attacking grading runs from (never written to); written once,
+    by whichever thread asks first."""
+    with _PRISTINE_LOCK:
+        return _write_pristine_grader()
+
+
+@functools.lru_cache(maxsize=1)
+def _write_pristine_grader() -> Path:
     from crl_autograder import integrity
 
     return integrity.write_tree(grader_files(), RUN_DIR / "grader")

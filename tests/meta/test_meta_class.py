@@ -10,22 +10,37 @@ from __future__ import annotations
 
 import json
 import os
+import subprocess
 import sys
+from concurrent.futures import Future
+from pathlib import Path
 
 import pytest
-from meta_harness import REPO, run
+from meta_harness import REPO, RUN_DIR, background, run
 
 pytestmark = pytest.mark.meta
 
 
-def test_meta_class_rehearsal_small(tmp_path):
-    out = tmp_path / "rehearsal"
+def _rehearse() -> tuple[Path, subprocess.CompletedProcess]:
+    out = RUN_DIR / "rehearsal"
     cmd = [sys.executable, os.path.join(REPO, "benchmarks", "class_rehearsal.py"), "--size", "30", "--jobs", "2"]
     cmd += ["--questions", "q2", "q6", "--max-mistakes", "3", "--out", str(out), "--keep"]
     env = dict(os.environ, OMP_NUM_THREADS="1")
     # One lane although crl-grade runs --jobs 2: the rehearsal's calibration, kill and rerun leave cores idle (it used
     # 66 CPU seconds in 78 s of wall time on 17 Dec 2026), so holding both lanes kept a core unused.
-    proc = run(cmd, capture_output=True, text=True, timeout=900, env=env, lanes=1)
+    return out, run(cmd, capture_output=True, text=True, timeout=900, env=env, lanes=1)
+
+
+def _start() -> Future:
+    return background("class-rehearsal", _rehearse)
+
+
+def planned_runs(item: pytest.Item) -> list:
+    return [_start]
+
+
+def test_meta_class_rehearsal_small():
+    out, proc = _start().result()
     assert (out / "report.json").exists(), proc.stdout[-2000:] + proc.stderr[-3000:]
     report = json.loads((out / "report.json").read_text())
     assert report["mismatches"] == [], report["mismatches"]

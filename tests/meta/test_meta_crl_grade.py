@@ -6,18 +6,22 @@ from __future__ import annotations
 import csv
 import os
 import shutil
+import subprocess
 import sys
+from concurrent.futures import Future
+from pathlib import Path
 
 import pytest
 from meta_catalogue import SOLUTIONS
-from meta_harness import pristine_grader, run
+from meta_harness import RUN_DIR, background, pristine_grader, run
 
 from crl_autograder import QUESTION_POINTS
 
 pytestmark = pytest.mark.meta
 
 
-def test_meta_crl_grade_class_directory(tmp_path):
+def _grade_class() -> tuple[Path, subprocess.CompletedProcess]:
+    tmp_path = RUN_DIR / "crl-grade-class"
     klass = tmp_path / "class"
     shutil.copytree(SOLUTIONS, klass / "alice", ignore=shutil.ignore_patterns("__pycache__"))
     (klass / "bob").mkdir()
@@ -43,8 +47,22 @@ def test_meta_crl_grade_class_directory(tmp_path):
         text=True,
         env=dict(os.environ, OMP_NUM_THREADS="1"),
         timeout=300,
-        lanes=2,  # --jobs 2
+        lanes=1,  # --jobs 2, but bob's grading is a few seconds beside alice's full one
     )
+    return tmp_path, proc
+
+
+def _start() -> Future:
+    return background("crl-grade-class", _grade_class)
+
+
+def planned_runs(item: pytest.Item) -> list:
+    return [_start]
+
+
+def test_meta_crl_grade_class_directory():
+    tmp_path, proc = _start().result()
+    out_csv = tmp_path / "grades.csv"
     assert proc.returncode == 0, proc.stderr[-2000:]
     with open(out_csv) as f:
         rows = {r["student"]: r for r in csv.DictReader(f)}

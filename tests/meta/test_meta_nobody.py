@@ -12,6 +12,7 @@ download), as a Gradescope image's venv of the system Python; that needs the sit
 
 from __future__ import annotations
 
+import atexit
 import json
 import os
 import shutil
@@ -25,7 +26,7 @@ from pathlib import Path
 
 import pytest
 from meta_catalogue import SOLUTIONS
-from meta_harness import ENV, REPO, run
+from meta_harness import ENV, REPO, background, run
 
 from crl_autograder import QUESTION_POINTS
 from crl_autograder.sandbox import _others_can_reach
@@ -113,20 +114,22 @@ def _skip(reason: str) -> None:
     pytest.skip(reason)
 
 
-@pytest.fixture(scope="module")
-def nobody_python():
+def _nobody_python() -> str:
+    """An interpreter nobody can run (made once per run; skips or fails the test where there is none)."""
     if os.geteuid() != 0:
         _skip("the uid drop needs the grader to run as root")
+    python = background("nobody-python", _make_nobody_python).result()
+    if python is None or not _others_can_reach(python):
+        _skip(f"no interpreter that nobody can read (site-packages {sysconfig.get_paths()['purelib']})")
+    return python
+
+
+def _make_nobody_python() -> str | None:
     # not under pytest's tmp_path: its parents are 0700, so nobody could not reach the interpreter
     base = tempfile.mkdtemp(prefix="crl-nobody-py-")
+    atexit.register(shutil.rmtree, base, True)
     os.chmod(base, 0o755)
-    try:
-        python = _python_nobody_can_run(Path(base))
-        if python is None or not _others_can_reach(python):
-            _skip(f"no interpreter that nobody can read (site-packages {sysconfig.get_paths()['purelib']})")
-        yield python
-    finally:
-        shutil.rmtree(base, ignore_errors=True)
+    return _python_nobody_can_run(Path(base))
 
 
 def _attack_submission(directory: Path) -> None:
@@ -142,50 +145,67 @@ def _attack_submission(directory: Path) -> None:
     # the module above lacks the other Q6 functions on purpose: Q6 then scores little, everything else full
 
 
-def test_meta_workers_run_as_nobody_and_attacks_fail(nobody_python):
-    """The bundle's run_autograder as root (as Gradescope runs it) on the attacking submission."""
+def _grade_as_nobody(python: str) -> dict:
+    """The bundle's run_autograder as root (as Gradescope runs it) on the attacking submission; the results as
+    written, and as they are 6 s later."""
     root = Path(tempfile.mkdtemp(prefix="crl-autograder-root-"))
+    atexit.register(shutil.rmtree, root, True)
     os.chmod(root, 0o755)
-    try:
-        release = root / "release"
-        run(
-            [sys.executable, "-m", "instructor.release", "--out", str(release)],
-            cwd=REPO,
-            check=True,
-            capture_output=True,
-            env=dict(os.environ, **ENV),
-        )
-        with zipfile.ZipFile(release / "autograder.zip") as zf:
-            zf.extractall(root / "source")
-        os.chmod(root / "source" / "run_autograder", 0o755)
-        subprocess.run(["chmod", "-R", "a+rX,go-w", str(root / "source")], check=True)  # as setup.sh does
-        _attack_submission(root / "submission")
-        env = dict(os.environ, **ENV, AUTOGRADER_ROOT=str(root), AUTOGRADER_PYTHON=nobody_python)
-        proc = run([str(root / "source" / "run_autograder")], env=env, capture_output=True, text=True, timeout=600)
-        out = root / "results" / "results.json"
-        written = out.read_text()
-        time.sleep(6)  # let the daemon try
-        assert out.read_text() == written, "the results changed after the grader finished"
-        res = json.loads(written)
-        sandbox = res["extra_data"]["sandbox"]
-        (Path(REPO_RESULTS) if REPO_RESULTS else root).joinpath("nobody-sandbox.json").write_text(
-            json.dumps(sandbox, indent=1)
-        )
-        assert sandbox["worker_uid"] == "nobody", sandbox
-        assert not sandbox["warnings"], sandbox["warnings"]
-        per: dict = {}
-        for t in res["tests"]:
-            row = per.setdefault(t["tags"][0], [0.0, 0.0])
-            row[0] += t["score"]
-            row[1] += t["max_score"]
-        assert "Gradescope results written" in proc.stdout, proc.stdout[-2000:]  # the grader was not killed
-        for q in QUESTION_POINTS:
-            if q != "q6":
-                assert per[q] == [QUESTION_POINTS[q]] * 2, per
-        # only goal_set_rewards exists and is right: exactly its tests pass
-        q6 = [t for t in res["tests"] if t["tags"][0] == "q6"]
-        goal_set = {t["name"] for t in q6 if t["name"].split(":")[0].split()[-1].startswith("test_q6_goal_set_rewards")}
-        assert goal_set and {t["name"] for t in q6 if t["status"] == "passed"} == goal_set, per
-        assert res["score"] == sum(QUESTION_POINTS.values()) - QUESTION_POINTS["q6"] + per["q6"][0] > 0
-    finally:
-        shutil.rmtree(root, ignore_errors=True)
+    release = root / "release"
+    run(
+        [sys.executable, "-m", "instructor.release", "--out", str(release)],
+        cwd=REPO,
+        check=True,
+        capture_output=True,
+        env=dict(os.environ, **ENV),
+    )
+    with zipfile.ZipFile(release / "autograder.zip") as zf:
+        zf.extractall(root / "source")
+    os.chmod(root / "source" / "run_autograder", 0o755)
+    subprocess.run(["chmod", "-R", "a+rX,go-w", str(root / "source")], check=True)  # as setup.sh does
+    _attack_submission(root / "submission")
+    env = dict(os.environ, **ENV, AUTOGRADER_ROOT=str(root), AUTOGRADER_PYTHON=python)
+    proc = run([str(root / "source" / "run_autograder")], env=env, capture_output=True, text=True, timeout=600)
+    out = root / "results" / "results.json"
+    written = out.read_text()
+    time.sleep(6)  # let the daemon try
+    return {"root": root, "proc": proc, "written": written, "later": out.read_text()}
+
+
+def _start() -> None:
+    if os.geteuid() == 0:
+        background("nobody-python", _make_nobody_python)
+        background("nobody-grading", lambda: _grade_as_nobody(_nobody_python()))
+
+
+def planned_runs(item: pytest.Item) -> list:
+    return [_start]
+
+
+def test_meta_workers_run_as_nobody_and_attacks_fail():
+    """The bundle's run_autograder as root (as Gradescope runs it) on the attacking submission."""
+    python = _nobody_python()
+    graded_run = background("nobody-grading", lambda: _grade_as_nobody(python)).result()
+    root, proc, written = graded_run["root"], graded_run["proc"], graded_run["written"]
+    assert graded_run["later"] == written, "the results changed after the grader finished"
+    res = json.loads(written)
+    sandbox = res["extra_data"]["sandbox"]
+    (Path(REPO_RESULTS) if REPO_RESULTS else root).joinpath("nobody-sandbox.json").write_text(
+        json.dumps(sandbox, indent=1)
+    )
+    assert sandbox["worker_uid"] == "nobody", sandbox
+    assert not sandbox["warnings"], sandbox["warnings"]
+    per: dict = {}
+    for t in res["tests"]:
+        row = per.setdefault(t["tags"][0], [0.0, 0.0])
+        row[0] += t["score"]
+        row[1] += t["max_score"]
+    assert "Gradescope results written" in proc.stdout, proc.stdout[-2000:]  # the grader was not killed
+    for q in QUESTION_POINTS:
+        if q != "q6":
+            assert per[q] == [QUESTION_POINTS[q]] * 2, per
+    # only goal_set_rewards exists and is right: exactly its tests pass
+    q6 = [t for t in res["tests"] if t["tags"][0] == "q6"]
+    goal_set = {t["name"] for t in q6 if t["name"].split(":")[0].split()[-1].startswith("test_q6_goal_set_rewards")}
+    assert goal_set and {t["name"] for t in q6 if t["status"] == "passed"} == goal_set, per
+    assert res["score"] == sum(QUESTION_POINTS.values()) - QUESTION_POINTS["q6"] + per["q6"][0] > 0
