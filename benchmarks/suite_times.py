@@ -2,7 +2,7 @@
 submission and (with ``--meta``) the grader's meta-tests, each from a fresh process, with the sandbox's fork server
 on and off (``CRL_GRADER_FORK_SERVER``).
 
-    python benchmarks/suite_times.py [--repeats 2] [--meta] [--out benchmarks/results/suite_times.json]
+    python benchmarks/suite_times.py [--repeats 2] [--meta] [--fork-server-only] [--out benchmarks/results/suite_times.json]
 
 The runs interleave (repeat ``r`` runs every command once, fork server off then on), so that a shared machine's load
 hits both alike; the meta-tests run with the fork server only (without it they took 980 s on this machine). Recorded
@@ -30,7 +30,10 @@ OUT = ROOT / "benchmarks" / "results" / "suite_times.json"
 def commands(scratch: str, meta: bool) -> dict[str, list[str]]:
     py = sys.executable
     out = {
-        "pytest --impl=solutions (README)": [py, "-m", "pytest", "--impl=solutions", "-q", "-p", "no:cacheprovider"],
+        "pytest --impl=solutions -n 2 (README)": [
+            py, "-m", "pytest", "--impl=solutions", "-n", "2", "-q", "-p", "no:cacheprovider",
+        ],  # fmt: skip
+        "pytest --impl=solutions (one process)": [py, "-m", "pytest", "--impl=solutions", "-q", "-p", "no:cacheprovider"],
         "graded suite (pytest tests/questions)": [
             py,
             "-m",
@@ -96,12 +99,14 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=2)
     parser.add_argument("--meta", action="store_true", help="also the meta-tests (about 10 minutes per run)")
     parser.add_argument("--out", type=Path, default=OUT)
+    parser.add_argument("--fork-server-only", action="store_true", help="skip the runs with one exec per worker")
     args = parser.parse_args()
     scratch = tempfile.mkdtemp(prefix="suite-times-")
     runs: dict[str, dict[str, list[dict]]] = {}
     for _ in range(args.repeats):
         for name, cmd in commands(scratch, args.meta).items():
-            modes = (True,) if name.startswith("meta") else (False, True)  # exec'd meta-tests: 16 min, measured once
+            # exec'd meta-tests: 16 min, measured once (benchmarks/results/meta_gradings_b916236.json)
+            modes = (True,) if name.startswith("meta") or args.fork_server_only else (False, True)
             for fork_server in modes:
                 key = "fork server" if fork_server else "exec"
                 row = timed(cmd, fork_server)

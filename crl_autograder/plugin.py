@@ -41,6 +41,12 @@ MAX_OUTPUT_CHARS = 4000
 #: hidden ones (left out of the student release).
 QUESTIONS_FOLDER = "questions"
 HIDDEN_FOLDER = "hidden"
+#: Under pytest-xdist (``pytest -n 2``) the graded tests run together on one worker, in their order (one submission,
+#: one fork server: xdist's ``loadgroup`` distribution, which the plugin asks for in place of the default ``load``;
+#: the other tests are spread one by one), and each graded test's report carries its record
+#: (``TestReport.user_properties``) so that the controller, which collects nothing, prints the points table.
+XDIST_GROUP = "crl-graded"
+GRADED_PROPERTY = "crl_graded"
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:
@@ -122,6 +128,14 @@ def pytest_configure(config: pytest.Config) -> None:
     impl = config.getoption("--impl")
     directory = resolve_submission(impl, config.rootpath).directory
     json_path = config.getoption("--gradescope-json")
+    if json_path and (config.getoption("numprocesses", None) or hasattr(config, "workerinput")):
+        raise pytest.UsageError(
+            "--gradescope-json writes one results.json from one pytest process: run it without -n (pytest-xdist)"
+        )
+    if getattr(config.option, "dist", "no") == "load":  # xdist's default for -n: group the graded tests (XDIST_GROUP)
+        config.option.dist = "loadgroup"
+    if getattr(config, "workerinput", {}).get(XDIST_GROUP):  # the worker side of the same (``pytest_configure_node``)
+        config.option.loadgroup = True
     config.stash[_STATE_KEY] = State(
         impl=impl, directory=directory, json_path=os.path.abspath(json_path) if json_path else None
     )
@@ -202,6 +216,10 @@ def pytest_collection_modifyitems(session: pytest.Session, config: pytest.Config
     # seconds and a run stopped early (``--maxfail``, the meta-tests' catalogued mistakes) skips the slow part.
     # results.json keeps the collection order and numbers.
     items.sort(key=lambda item: item.get_closest_marker("trains") is not None)
+    if config.pluginmanager.hasplugin("xdist"):
+        for item in items:
+            if item.nodeid in st.tests:
+                item.add_marker(pytest.mark.xdist_group(XDIST_GROUP))
     # Deselected tests (e.g. by -k) are dropped after this hook; keep only the ones that will run.
 
 
@@ -243,6 +261,19 @@ def pytest_collection_finish(session: pytest.Session) -> None:
         g.number = f"{g.question[1:]}.{counters[g.question]}"
     if st.json_path:
         _write_results(session.config)
+    if hasattr(session.config, "workerinput"):  # an xdist worker: the controller learns each test from its reports
+        for item in session.items:
+            g = st.tests.get(item.nodeid)
+            if g is not None:
+                record = {k: getattr(g, k) for k in ("nodeid", "name", "question", "points", "hidden", "doc", "number")}
+                item.user_properties.append((GRADED_PROPERTY, record))
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_configure_node(node: Any) -> None:
+    """xdist's controller, for each worker: a worker re-parses the command line, so it learns here that the
+    distribution is ``loadgroup`` (and then sends the graded tests' group with its collection)."""
+    node.workerinput[XDIST_GROUP] = node.config.getvalue("dist") == "loadgroup"
 
 
 # -- the submission, one per session ---------------------------------------------------------------------------------
@@ -362,7 +393,10 @@ def _record(config: pytest.Config, report: pytest.TestReport) -> None:
     st = _state(config)
     g = st.tests.get(report.nodeid)
     if g is None:
-        return
+        record = dict(getattr(report, "user_properties", None) or ()).get(GRADED_PROPERTY)
+        if record is None:
+            return
+        g = st.tests[report.nodeid] = Graded(**record)  # the xdist controller: a test a worker ran
     g.seconds += report.duration
     if report.when == "setup":
         g.outcome = "running"
