@@ -1,6 +1,7 @@
 """The main job, ``crl-compare``'s default run: the code and setting of an old commit against today's, in one run.
 
     python benchmarks/main_job.py compare --seeds 0 0   # old (33407d2) vs new COMPARE, alternating, per seed
+    python benchmarks/main_job.py compare --seeds 0 --key compare_quiet   # the same, kept under another key
     python benchmarks/main_job.py one --key search --config n_steps=1000,lr=0.006 --config ... [--seeds 0 1 2]
     python benchmarks/main_job.py one --key quick --settings n_trajectories=3000 --config n_steps=500
     python benchmarks/main_job.py one --key fast_preset --base l2:fast --settings n_trajectories=2000 --config ""
@@ -196,7 +197,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--config", action="append", default=[], help="one: name=value,... changes to COMPARE")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
     parser.add_argument("--settings", default="", help="one: CompareSettings changes, name=value,...")
-    parser.add_argument("--key", default=None, help="one: the key the runs are saved under")
+    parser.add_argument("--key", default=None, help="the key the runs are saved under (one: appended; compare: replaced)")
     parser.add_argument(
         "--base",
         default=None,
@@ -223,7 +224,7 @@ def main(argv: list[str] | None = None) -> int:
                     k: [n[k] / o[k] for o, n in pairs] for k in ("total_seconds", "train_seconds", "cpu_seconds")
                 },
             }
-            save("compare", result)
+            save(args.key or "compare", result)  # --key: keep an earlier comparison (e.g. compare_quiet)
         elif args.mode == "one":
             settings = parse_changes(args.settings)
             out = []
