@@ -197,7 +197,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--config", action="append", default=[], help="one: name=value,... changes to COMPARE")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
     parser.add_argument("--settings", default="", help="one: CompareSettings changes, name=value,...")
-    parser.add_argument("--key", default=None, help="the key the runs are saved under (one: appended; compare: replaced)")
+    parser.add_argument("--key", default=None, help="the key of the runs (one: appended; compare: replaced)")
     parser.add_argument(
         "--base",
         default=None,

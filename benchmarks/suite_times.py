@@ -2,7 +2,8 @@
 submission and (with ``--meta``) the grader's meta-tests, each from a fresh process, with the sandbox's fork server
 on and off (``CRL_GRADER_FORK_SERVER``).
 
-    python benchmarks/suite_times.py [--repeats 2] [--meta] [--fork-server-only] [--out benchmarks/results/suite_times.json]
+    python benchmarks/suite_times.py [--repeats 2] [--meta] [--fork-server-only]
+                                     [--out benchmarks/results/suite_times.json]
 
 The runs interleave (repeat ``r`` runs every command once, fork server off then on), so that a shared machine's load
 hits both alike; the meta-tests run with the fork server only (without it they took 980 s on this machine). Recorded
@@ -31,9 +32,25 @@ def commands(scratch: str, meta: bool) -> dict[str, list[str]]:
     py = sys.executable
     out = {
         "pytest --impl=solutions -n 2 (README)": [
-            py, "-m", "pytest", "--impl=solutions", "-n", "2", "-q", "-p", "no:cacheprovider",
+            py,
+            "-m",
+            "pytest",
+            "--impl=solutions",
+            "-n",
+            "2",
+            "-q",
+            "-p",
+            "no:cacheprovider",
         ],  # fmt: skip
-        "pytest --impl=solutions (one process)": [py, "-m", "pytest", "--impl=solutions", "-q", "-p", "no:cacheprovider"],
+        "pytest --impl=solutions (one process)": [
+            py,
+            "-m",
+            "pytest",
+            "--impl=solutions",
+            "-q",
+            "-p",
+            "no:cacheprovider",
+        ],  # fmt: skip
         "graded suite (pytest tests/questions)": [
             py,
             "-m",
