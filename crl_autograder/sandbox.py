@@ -715,6 +715,7 @@ class Submission:
                 os.chown(home, NOBODY, NOBODY)
             os.chmod(home, 0o700)
             server = self.fork_servers[drop] = ForkServer(home, self.limits, drop, self.python_path)
+        server.upcoming = [m for m in self.upcoming if m not in self.workers]  # sent with the next spawn request
         return server
 
     def _shared_fork_server(self, drop: bool) -> ForkServer | None:
@@ -736,8 +737,6 @@ class Submission:
         return ForkServer.connect(control, self.limits, drop)
 
     def worker(self, module: str) -> Worker:
-        for server in self.fork_servers.values():
-            server.upcoming = [m for m in self.upcoming if m not in self.workers and m != module]
         if module not in self.workers:
             self.workers[module] = Worker(
                 self.directory or "/nonexistent", module, self.root, self.limits, self.drop, self.confine_mode,
