@@ -409,6 +409,16 @@ class ForkServer:
             self.proc.wait(timeout=5)
 
 
+def private_home(path: str | os.PathLike, drop: bool) -> str:
+    """Make ``path`` a worker's (or fork server's) private folder: created if missing, owned by ``nobody`` when the
+    workers drop to it, mode 0700. Returns it as a string."""
+    os.makedirs(path, exist_ok=True)
+    if drop:
+        os.chown(path, NOBODY, NOBODY)
+    os.chmod(path, 0o700)
+    return os.fspath(path)
+
+
 class Worker:
     """One persistent worker process for one module of one submission."""
 
@@ -435,11 +445,7 @@ class Worker:
     def _spawn(self) -> None:
         req_r, self.req_w = os.pipe()
         self.resp_r, resp_w = os.pipe()
-        home = os.path.join(self.workdir, f"home-{self.module}-{self.starts}")
-        os.makedirs(home, exist_ok=True)
-        if self.drop:
-            os.chown(home, NOBODY, NOBODY)
-        os.chmod(home, 0o700)
+        home = private_home(os.path.join(self.workdir, f"home-{self.module}-{self.starts}"), self.drop)
         settings = {
             "home": home,
             "nproc": self.limits.processes,
@@ -709,11 +715,7 @@ class Submission:
             if server is not None:
                 self._shared_failed = self._shared_failed or server.proc is None
                 server.stop()
-            home = os.path.join(self.root, f"fork-server-{'nobody' if drop else 'grader'}")
-            os.makedirs(home, exist_ok=True)
-            if drop:
-                os.chown(home, NOBODY, NOBODY)
-            os.chmod(home, 0o700)
+            home = private_home(os.path.join(self.root, f"fork-server-{'nobody' if drop else 'grader'}"), drop)
             server = self.fork_servers[drop] = ForkServer(home, self.limits, drop, self.python_path)
         server.upcoming = [m for m in self.upcoming if m not in self.workers]  # sent with the next spawn request
         return server

@@ -158,15 +158,11 @@ def shared_fork_server(watch: Watch, work: Path) -> sandbox.ForkServer | None:
     if os.environ.get(sandbox.FORK_SERVER_ENV, "1") == "0":
         return None
     copy = watch.pristine_copy(work / "grader")
-    home = work / "home"
-    home.mkdir(parents=True, exist_ok=True)
     drop = sandbox.can_drop_privileges()
     try:
-        if drop:
-            os.chown(home, sandbox.NOBODY, sandbox.NOBODY)
-        os.chmod(home, 0o700)
+        home = sandbox.private_home(work / "home", drop)
         script = str(copy / "crl_autograder" / "worker.py")
-        return sandbox.ForkServer(str(home), sandbox.Limits(), drop, watch.python_path, script=script, eager=True)
+        return sandbox.ForkServer(home, sandbox.Limits(), drop, watch.python_path, script=script, eager=True)
     except OSError as err:
         print(f"crl-grade: no shared fork server ({err}); every submission starts its own", file=sys.stderr)
         return None

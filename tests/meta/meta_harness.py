@@ -226,12 +226,8 @@ shared = None
 if os.environ.get(sandbox.FORK_SERVER_ENV, "1") != "0":
     try:
         os.chmod(plan["run_dir"], 0o711)  # nobody passes through to its home, and sees nothing else
-        home = os.path.join(plan["run_dir"], "fork-server")
-        os.makedirs(home, exist_ok=True)
         drop = sandbox.can_drop_privileges()
-        if drop:
-            os.chown(home, sandbox.NOBODY, sandbox.NOBODY)
-        os.chmod(home, 0o700)
+        home = sandbox.private_home(os.path.join(plan["run_dir"], "fork-server"), drop)
         shared = sandbox.ForkServer(home, sandbox.Limits(), drop, sandbox.python_path_for_workers())
     except Exception as err:
         print("no shared fork server:", repr(err), flush=True)
