@@ -6,7 +6,7 @@ submission can fail it by chance: a module-level ``FALSE_NEGATIVE_DESIGNS`` list
 rate, computed from the test's own problems and its module's ``Z``, so a changed test parameter changes the number.
 Training tests, whose learned table has no closed-form law, declare their pass criteria instead, and the benchmark
 reports each criterion's margin across seeds. This module imports the test modules of the registry's questions
-(``tests/questions/test_qN_*.py`` and ``tests/questions/hidden/test_qN_*.py``) and collects the declarations
+(``tests/questions/test_qN_*.py``, hidden blocks included) and collects the declarations
 (``declared``); a statistical test without one is reported as "no design". Every check is written as a union over
 cells, so a rate is an upper bound (``sum`` over cells of each cell's exact binomial tail); a count that is normal
 only asymptotically is named as such.
@@ -58,13 +58,13 @@ def _module(name: str) -> ModuleType:
 
 
 def graded_test_modules() -> list[ModuleType]:
-    """The graded test modules of every question in ``crl_autograder.registry``, visible before hidden."""
+    """The graded test modules of every question in ``crl_autograder.registry``."""
     _on_path()
     from crl_autograder.registry import QUESTIONS as REGISTRY
 
     paths = []
     for q in REGISTRY:
-        paths += sorted(QUESTIONS.glob(f"test_{q.id}_*.py")) + sorted((QUESTIONS / "hidden").glob(f"test_{q.id}_*.py"))
+        paths += sorted(QUESTIONS.glob(f"test_{q.id}_*.py"))
     return [_module(path.stem) for path in paths]
 
 

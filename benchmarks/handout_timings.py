@@ -73,7 +73,7 @@ def main(argv: list[str] | None = None) -> int:
             runs["crl-compare (quick)"].append(_time(compare + QUICK + ["--out", f"{tmp}/quick{k}"]))
             runs["crl-compare (defaults)"].append(_time(compare + ["--out", f"{tmp}/default{k}"]))
             if not args.skip_pytest:
-                visible = [sys.executable, "-m", "pytest", "tests/questions", "--ignore=tests/questions/hidden"]
+                visible = [sys.executable, "-m", "pytest", "tests/questions", "-m", "not hidden"]
                 runs["pytest (visible)"].append(_time(visible + ["--impl=solutions", "-q", "-p", "no:cacheprovider"]))
             print(json.dumps({name: r[-1] for name, r in runs.items() if r}), flush=True)
     result = {
@@ -81,7 +81,7 @@ def main(argv: list[str] | None = None) -> int:
         "commands": {
             "crl-compare (defaults)": "crl-compare --impl solutions --quiet (30 000 trajectories x 100 steps)",
             "crl-compare (quick)": "crl-compare --impl solutions --quiet " + " ".join(QUICK),
-            "pytest (visible)": "pytest tests/questions --ignore=tests/questions/hidden --impl=solutions",
+            "pytest (visible)": "pytest tests/questions -m 'not hidden' --impl=solutions",
         },
         "runs": {name: r for name, r in runs.items() if r},
         "wall_range_seconds": {

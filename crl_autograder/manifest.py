@@ -24,8 +24,8 @@ PACKAGES: dict[str, tuple[str, ...]] = {
     "instructor": (),
     "solutions": (),
 }
-#: The grader's files outside its packages, relative to the course root (``tests/questions/hidden`` is left out of
-#: the student tree).
+#: The grader's files outside its packages, relative to the course root (the student tree's copies of
+#: ``tests/questions`` leave out each file's hidden block).
 GRADER_FILES = ("tests/conftest.py", "tests/problems.py", "tests/questions", "pyproject.toml")
 #: Grader files the student tree leaves out: they hold an earlier question's answer (``given_q1``: Q1's samplers,
 #: which the grader supplies while Q8 is graded). Without them a student's local run uses the student's own Q1.

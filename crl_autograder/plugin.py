@@ -14,8 +14,9 @@ Options
 
 Markers (graded tests live under ``tests/questions/``; each needs a question and points)
     ``@pytest.mark.question("q1")`` (usually as a module-level ``pytestmark``), ``@pytest.mark.points(3)``,
-    ``@pytest.mark.hidden`` (implied for ``tests/questions/hidden/``), and ``@pytest.mark.meta`` for the grader's own
-    tests. Test names carry their question (``test_q1_...``) so ``pytest -k q1`` runs one question.
+    ``@pytest.mark.hidden`` (implied for a test defined inside a file's hidden block: ``hidden_blocks``), and
+    ``@pytest.mark.meta`` for the grader's own tests. Test names carry their question (``test_q1_...``) so
+    ``pytest -k q1`` runs one question.
 """
 
 from __future__ import annotations
@@ -30,17 +31,16 @@ from typing import Any
 
 import pytest
 
-from . import BY_ID, QUESTION_MODULES, QUESTION_POINTS, QUESTION_TITLES, integrity
+from . import BY_ID, QUESTION_MODULES, QUESTION_POINTS, QUESTION_TITLES, hidden_blocks, integrity
 from .feedback import Feedback, describe_failure
 from .sandbox import CONFINE_ENV, CONFINE_MODES, DEFAULT_MEMORY_MB, DEFAULT_TIMEOUT, Limits, StudentFailure, Submission
 from .submission import grader_tree, resolve_submission
 
 #: Longest ``output`` of one test in results.json.
 MAX_OUTPUT_CHARS = 4000
-#: Graded tests are the test files under a ``questions/`` folder of the test tree; ``questions/hidden/`` holds the
-#: hidden ones (left out of the student release).
+#: Graded tests are the test files under a ``questions/`` folder of the test tree, one file per question; its hidden
+#: tests sit between the file's hidden-block markers (``hidden_blocks``), which the student release cuts out.
 QUESTIONS_FOLDER = "questions"
-HIDDEN_FOLDER = "hidden"
 #: Under pytest-xdist (``pytest -n 2``) the graded tests run together on one worker, in their order (one submission,
 #: one fork server: xdist's ``loadgroup`` distribution, which the plugin asks for in place of the default ``load``;
 #: the other tests are spread one by one), and each graded test's report carries its record
@@ -169,9 +169,10 @@ def is_graded(item: pytest.Item) -> bool:
     return QUESTIONS_FOLDER in _folders(item)
 
 
-def _in_hidden_folder(item: pytest.Item) -> bool:
-    folders = _folders(item)
-    return QUESTIONS_FOLDER in folders and HIDDEN_FOLDER in folders[folders.index(QUESTIONS_FOLDER) :]
+def _in_hidden_block(item: pytest.Item) -> bool:
+    function = getattr(item, "function", None)
+    code = getattr(function, "__code__", None)
+    return code is not None and hidden_blocks.in_block(code.co_filename, code.co_firstlineno)
 
 
 @pytest.hookimpl(tryfirst=True)  # before -k/-m deselect, so the points check below sees every collected test
@@ -195,7 +196,7 @@ def pytest_collection_modifyitems(session: pytest.Session, config: pytest.Config
             continue
         if not item.name.startswith(f"test_{q}_"):
             problems.append(f"{item.nodeid}: a test of {q} must be named test_{q}_...")
-        hidden = item.get_closest_marker("hidden") is not None or _in_hidden_folder(item)
+        hidden = item.get_closest_marker("hidden") is not None or _in_hidden_block(item)
         if hidden and item.get_closest_marker("hidden") is None:
             item.add_marker(pytest.mark.hidden)
         doc = (getattr(item, "function", None).__doc__ or "").strip().splitlines() if hasattr(item, "function") else []
@@ -253,8 +254,8 @@ def pytest_deselected(items: list[pytest.Item]) -> None:
 def pytest_collection_finish(session: pytest.Session) -> None:
     st = _state(session.config)
     # Renumber after deselection so Gradescope's numbers follow the order of the tests that run: per question the
-    # visible tests, then the hidden ones, each in file order. (pytest 7 collects the hidden/ folder before the files
-    # beside it and pytest 8 after them: without this, results.json listed the same tests in another order.)
+    # visible tests, then the hidden ones, each in file order (a @pytest.mark.hidden test above a file's hidden block
+    # still comes after the visible ones).
     counters: dict[str, int] = {}
     for g in sorted(st.tests.values(), key=lambda g: (g.question, g.hidden)):
         counters[g.question] = counters.get(g.question, 0) + 1

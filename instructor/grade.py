@@ -139,7 +139,7 @@ def _write_atomically(path: Path, data: dict) -> None:
 
 def _test_files(copy: Path, questions: list[str] | None) -> list[str]:
     """The graded test files pytest collects: all of ``tests/questions``, or with ``questions`` only their files
-    (``test_<q>_*.py``, visible and hidden), so that the other questions' modules (torch, for some) are not even
+    (``test_<q>_*.py``, hidden blocks included), so that the other questions' modules (torch, for some) are not even
     imported: collecting everything cost three times the CPU of collecting two questions."""
     if questions:
         files = sorted(

@@ -7,17 +7,19 @@ Writes
   ``pyproject.toml`` (no staff scripts; ``crl-compare`` from ``crl_compare/`` when that package exists),
   ``assignment/`` (stubs generated at the chosen hint level, plus the handout), ``scaffolding/`` (the given code),
   ``gridworlds/``, ``crl_autograder/``, ``lecture_notes/`` (text and figures), the visible graded tests and the
-  gridworlds tests. No ``solutions/``, no hidden tests, no meta-tests, no staff tools.
+  gridworlds tests (each question's test file with its hidden block cut out: ``crl_autograder.hidden_blocks``). No
+  ``solutions/``, no hidden tests, no meta-tests, no staff tools.
 - ``DIR/autograder.zip``: Gradescope's bundle: ``setup.sh`` (installs the pinned dependencies of
   ``requirements.txt`` into ``/autograder/venv``), ``run_autograder`` (grades ``$AUTOGRADER_ROOT/submission``,
   default root ``/autograder``, into ``$AUTOGRADER_ROOT/results/results.json``), ``gridworlds/``, ``scaffolding/``,
-  ``pyproject.toml`` and every graded test, hidden ones included. It holds no ``solutions/`` either.
+  ``pyproject.toml`` and every graded test file whole, hidden blocks included. It holds no ``solutions/`` either.
 - ``DIR/staff/``: the written report's rubric (``report_rubric.md``, one entry per item) and the reference figures,
   for the course's Gradescope assignment of the written part. The student release has the template (``REPORT.md``)
   and the script that makes the figures from the student's own code (``report/figures.py``), never the rubric.
 
-The release is checked before it is written: no file may contain a solution marker, no path may be a solution or
-a hidden test, and the student release may not name what it does not ship (``check_names``).
+The release is checked before it is written: no file may contain a solution marker, no path may be a solution, no
+student file a hidden block or a ``hidden`` mark, and the student release may not name what it does not ship
+(``check_names``).
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ import sys
 import zipfile
 from pathlib import Path
 
-from crl_autograder import manifest
+from crl_autograder import hidden_blocks, manifest
 from crl_autograder.submission import course_root, package_dir
 
 #: Packages of the course (``crl_autograder.manifest`` says which tree ships each); everything else (tests, notes,
@@ -111,8 +113,10 @@ def _copy_grader(dst: Path, hidden: bool) -> None:
     if not hidden:  # the student tree
         for rel in manifest.STUDENT_LEFT_OUT:
             (dst / rel).unlink()
-    ignore = shutil.ignore_patterns("__pycache__", "*.pyc", *(() if hidden else ("hidden",)))
-    shutil.copytree(tests / "questions", dst / "tests" / "questions", ignore=ignore)
+    shutil.copytree(tests / "questions", dst / "tests" / "questions", ignore=IGNORE)
+    if not hidden:  # the student's copy of each question's tests: the file without its hidden block
+        for path in sorted((dst / "tests" / "questions").rglob("*.py")):
+            path.write_text(hidden_blocks.without_hidden(path.read_text(), str(path.relative_to(dst))))
 
 
 def check_tree(root: Path, *, allow_hidden: bool) -> None:
@@ -121,8 +125,10 @@ def check_tree(root: Path, *, allow_hidden: bool) -> None:
         rel = path.relative_to(root)
         if rel.parts and rel.parts[0] == "solutions":
             raise SystemExit(f"crl-release: {rel} would ship the solution")
-        if not allow_hidden and "hidden" in rel.parts:
-            raise SystemExit(f"crl-release: {rel} is a hidden test")
+        if not allow_hidden and rel.parts[:2] == ("tests", "questions") and path.suffix == ".py":
+            text = path.read_text()
+            if hidden_blocks.spans(text, str(rel)) or "mark.hidden" in text:
+                raise SystemExit(f"crl-release: {rel} holds hidden tests (a hidden block or a hidden mark)")
         if "RUBRIC" in path.name.upper() or rel.as_posix().startswith(REPORT_REFERENCE):
             raise SystemExit(f"crl-release: {rel} is the report's rubric or reference figures (staff only)")
         if path.is_file() and path.suffix in (".py", ".md", ".txt", ".toml"):

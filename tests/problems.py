@@ -9,14 +9,10 @@ Importable as ``problems`` from any test: ``tests/conftest.py`` puts ``tests/`` 
 
 from __future__ import annotations
 
-import importlib.util
 import math
-import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cache
-from pathlib import Path
-from types import ModuleType
 
 import numpy as np
 
@@ -82,19 +78,6 @@ def ratio_by_definition(M: np.ndarray, p_sa: np.ndarray) -> tuple[np.ndarray, np
     R = np.where(M > 0, np.inf, 0.0)
     R[reached] = (M / np.where(m > 0, m, 1.0)[None, None, :])[reached]
     return m, R
-
-
-def visible_test_module(hidden_test_file: str, name: str) -> ModuleType:
-    """The visible test module ``name`` (``"test_q3_critic"``) beside ``hidden/``, for a hidden test that reuses its
-    problems and helpers; imported once, also when only the hidden tests are collected (pytest then has not)."""
-    if name in sys.modules:
-        return sys.modules[name]
-    path = Path(hidden_test_file).resolve().parent.parent / f"{name}.py"
-    spec = importlib.util.spec_from_file_location(name, path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
 
 
 # -- false-negative designs ------------------------------------------------------------------------------------------

@@ -34,7 +34,7 @@ import pytest
 from crl_autograder.registry import QUESTIONS
 
 ROOT = Path(__file__).resolve().parents[1]
-HIDDEN = ROOT / "tests" / "questions" / "hidden"
+QUESTION_TESTS = ROOT / "tests" / "questions"
 TEXT_SUFFIXES = {".md", ".py", ".txt", ".toml", ".cfg", ".sh", ".html", ".js", ".json", ".rst", ".ipynb"}
 #: A value must show at least this many significant digits to be searched for (see the module docstring).
 MIN_DIGITS = 3
@@ -132,11 +132,12 @@ def find_leaks(values: dict[str, list[float]], tokens: dict[str, list[str]]) -> 
 
 
 # -- the values and the texts -----------------------------------------------------------------------------------------
-def _hidden_module(qid: str):
-    paths = sorted(HIDDEN.glob(f"test_{qid}_*.py"))
+def _question_module(qid: str):
+    """The question's graded test module, hidden block included (its ``UNDERSTANDING_CASES`` live there)."""
+    paths = sorted(QUESTION_TESTS.glob(f"test_{qid}_*.py"))
     if not paths:
         return None
-    sys.path.insert(0, str(ROOT / "tests"))  # the hidden modules import ``problems``
+    sys.path.insert(0, str(ROOT / "tests"))  # the test modules import ``problems``
     try:
         spec = importlib.util.spec_from_file_location(f"_leaks_{paths[0].stem}", paths[0])
         module = importlib.util.module_from_spec(spec)
@@ -147,12 +148,12 @@ def _hidden_module(qid: str):
 
 
 def _cases(q) -> dict[str, list[tuple]]:
-    module = _hidden_module(q.id)
+    module = _question_module(q.id)
     declared = getattr(module, "UNDERSTANDING_CASES", None) if module is not None else None
     if declared is None:
         pytest.fail(
-            f"{q.id}: its hidden test module (tests/questions/hidden/test_{q.id}_*.py) declares no "
-            f"UNDERSTANDING_CASES; add UNDERSTANDING_CASES = {{part: [(args...), ...]}} for "
+            f"{q.id}: its test module (tests/questions/test_{q.id}_*.py) declares no UNDERSTANDING_CASES; add "
+            f"UNDERSTANDING_CASES = {{part: [(args...), ...]}} inside its hidden block for "
             f"{', '.join(q.understanding)} (an empty list for a construction), the graded inputs this test computes "
             "the answers on"
         )

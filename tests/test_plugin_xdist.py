@@ -16,7 +16,8 @@ import pytest
 pytest.importorskip("xdist")
 
 ROOT = Path(__file__).resolve().parents[1]
-TESTS = ["tests/questions/test_q2_bayes.py", "tests/questions/test_q6_rewards.py"]
+#: Q2's and Q6's visible tests (their hidden blocks left out, to stay fast)
+TESTS = ["tests/questions/test_q2_bayes.py", "tests/questions/test_q6_rewards.py", "-m", "not hidden"]
 
 
 def _pytest(*args: str) -> subprocess.CompletedProcess:
@@ -41,15 +42,14 @@ def half_done(tmp_path_factory) -> Path:
 
 def test_the_controller_prints_the_table_one_process_prints(half_done):
     one = _pytest(*TESTS, f"--impl={half_done}")
-    two = _pytest(*TESTS, f"--impl={half_done}", "-n", "2")
+    two = _pytest(*TESTS, f"--impl={half_done}", "-n", "2", "-vv")
     assert one.returncode == two.returncode == 1, (one.stdout[-2000:], two.stdout[-2000:])
     table = _table(two.stdout)
     assert table and table == _table(one.stdout), (_table(one.stdout), table)
     assert any(row.startswith("Beyond one goal") and " 0 / 11 " in row for row in table), table
     assert any(row.startswith("Bayes-optimal") and " 11 / 11 " in row for row in table), table
     # every graded test ran on the same worker (the verbose lines name it: "[gw0] [ 10%] PASSED tests/...")
-    verbose = _pytest(*TESTS, f"--impl={half_done}", "-n", "2", "-vv").stdout
-    workers = re.findall(r"\[(gw\d+)\] \[\s*\d+%\] (?:PASSED|FAILED)", verbose)
+    workers = re.findall(r"\[(gw\d+)\] \[\s*\d+%\] (?:PASSED|FAILED)", two.stdout)
     assert len(workers) == 16 and len(set(workers)) == 1, workers  # Q2's 6 visible tests and Q6's 10
 
 

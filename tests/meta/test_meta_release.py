@@ -18,7 +18,7 @@ import pytest
 from meta_catalogue import SOLUTIONS
 from meta_harness import REPO, RUN_DIR, Grading, background, graded, run, submission_path
 
-from crl_autograder import QUESTION_POINTS
+from crl_autograder import QUESTION_POINTS, hidden_blocks
 
 pytestmark = pytest.mark.meta
 ENV = dict(os.environ, OMP_NUM_THREADS="1", MKL_NUM_THREADS="1", PYTHONDONTWRITEBYTECODE="1")
@@ -76,7 +76,10 @@ def test_meta_release_has_no_solutions_and_no_hidden_tests(release):
     with zipfile.ZipFile(release / "autograder.zip") as zf:
         names = zf.namelist()
     assert {"setup.sh", "run_autograder", "requirements.txt"} <= set(names)
-    assert any(n.startswith("tests/questions/hidden/") for n in names)
+    with zipfile.ZipFile(release / "autograder.zip") as zf:  # the bundle keeps every hidden block, the student none
+        for path in sorted((student / "tests" / "questions").glob("test_q*.py")):
+            bundled = zf.read(f"tests/questions/{path.name}").decode()
+            assert hidden_blocks.spans(bundled) and hidden_blocks.without_hidden(bundled) == path.read_text(), path.name
     assert not any(n.startswith(("solutions/", "assignment/", "tests/meta/")) for n in names)
 
 
