@@ -72,7 +72,7 @@ def test_meta_release_has_no_solutions_and_no_hidden_tests(release):
     student = release / "student"
     paths = [p.relative_to(student).as_posix() for p in student.rglob("*")]
     assert "assignment/sampling.py" in paths and "tests/questions/test_q1_sampling.py" in paths
-    assert not any(p.startswith("solutions") or "/hidden" in p or p.startswith("tests/meta") for p in paths)
+    assert not any(p.startswith(("solutions", "tests/meta")) or "hidden" in p.split("/") for p in paths)
     with zipfile.ZipFile(release / "autograder.zip") as zf:
         names = zf.namelist()
     assert {"setup.sh", "run_autograder", "requirements.txt"} <= set(names)
