@@ -176,9 +176,13 @@ def _readme_runs(release: Path, tmp_path: Path) -> dict:
     # --system-site-packages reuses the installed torch instead of downloading it again; the rest is verbatim
     setup = setup.replace("python3 -m venv .venv", f"{sys.executable} -m venv --system-site-packages .venv")
 
+    # Later commands run as in the student's next shell: the venv activated, nothing installed again (repeating the
+    # setup before each of the three cost 6.5 CPU seconds each, the first install 25, timed on 18 Dec 2026).
+    assert ". .venv/bin/activate" in setup, setup
+
     def sh(command: str) -> subprocess.CompletedProcess:
         return run(
-            ["bash", "-c", f"{setup} >/dev/null && {command}" if command != setup else setup],
+            ["bash", "-c", f". .venv/bin/activate && {command}" if command != setup else setup],
             cwd=clone,
             capture_output=True,
             text=True,
