@@ -22,6 +22,12 @@ page then shows that ratio (recomputed here from ``P``, ``target_policy`` and ``
 reference, and offers the Monte Carlo critic (``mc_logits``) and the data policy's ratio (``mc_log_ratio``) as well
 when the file holds them.
 
+A run on sampled goals (``crl-compare --goals K``, and every map above the dense limit such as ``large_maze``) has
+``(S, A, K)`` columns, ``goals`` and a sparse ``P`` (``P_data``, ``P_indices``, ``P_indptr``, ``P_shape``) in its
+``tables.npz``: the page then shows ``PAGE_GOALS`` of those goals, evenly spaced in their list (the maps over goals
+colour only them, ringed on a large map; only they can be chosen as ``g``), with greedy actions and reach
+probabilities from ``gridworlds.exact``'s sparse solves, and the scatter over their columns.
+
 Why no plotting library: the views are a few hundred coloured squares, arrows and one scatter of at most ~10^5
 points; plain SVG and one canvas do that in about 450 lines of script, keep the file small, and leave nothing to
 license or pin.
@@ -37,6 +43,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import scipy.sparse
 
 import gridworlds
 from gridworlds import exact
@@ -46,6 +53,11 @@ ASSETS = Path(__file__).with_name("explorer_assets")
 REQUIRED_KEYS = ("logits", "log_ratio", "P", "gamma")
 #: Goal-reaching horizon when ``metrics.json`` does not name one (crl-compare's default).
 DEFAULT_HORIZON = 100
+#: Keys of a run on sampled goals (``crl_compare.large_map``), in place of ``P``.
+SAMPLED_KEYS = ("logits", "log_ratio", "goals", "P_data", "P_indices", "P_indptr", "P_shape", "gamma", "cells", "walls")
+#: Goals a page of a sampled-goal run shows: the page embeds ``(S, A, K)`` float32 tables, 4 MB each at ``S = 10^4``,
+#: ``K = 20``, and draws each map with ``S`` cells.
+PAGE_GOALS = 20
 
 
 # -- loading and validation -----------------------------------------------------------------------------------------
@@ -56,6 +68,8 @@ def load_tables(tables_path: Path) -> dict[str, np.ndarray]:
         raise FileNotFoundError(f"tables file not found: {tables_path} (crl-compare --out DIR writes DIR/tables.npz)")
     with np.load(tables_path) as npz:
         tables = {key: npz[key] for key in npz.files}
+    if "goals" in tables:
+        return _check_sampled(tables, tables_path)
     missing = [key for key in REQUIRED_KEYS if key not in tables]
     if missing:
         raise ValueError(
@@ -75,6 +89,30 @@ def load_tables(tables_path: Path) -> dict[str, np.ndarray]:
         if "goal_distribution" not in tables:
             raise ValueError("tables.npz has target_policy but no goal_distribution (the negatives' q, shape (S,))")
         exact.check_distribution(tables["goal_distribution"], (S,), "goal_distribution")
+    return tables
+
+
+def sparse_transitions(tables: dict[str, np.ndarray]) -> scipy.sparse.csr_array:
+    """The ``(S * A, S)`` transition rows of a sampled-goal run's ``tables.npz`` (row ``s * A + a`` is ``P[s, a]``)."""
+    shape = tuple(int(n) for n in tables["P_shape"])
+    return scipy.sparse.csr_array((tables["P_data"], tables["P_indices"], tables["P_indptr"]), shape=shape)
+
+
+def _check_sampled(tables: dict[str, np.ndarray], tables_path: Path) -> dict[str, np.ndarray]:
+    missing = [key for key in SAMPLED_KEYS if key not in tables]
+    if missing:
+        raise ValueError(f"{tables_path} holds goals but lacks {missing} (a crl-compare --goals K run writes them)")
+    _, S, A = exact.check_sparse_transitions(sparse_transitions(tables))
+    goals = np.asarray(tables["goals"])
+    if goals.ndim != 1 or not goals.size or not np.issubdtype(goals.dtype, np.integer):
+        raise ValueError(f"goals must be a non-empty 1-D integer array, got {goals.dtype} of shape {goals.shape}")
+    if goals.min() < 0 or goals.max() >= S or len(np.unique(goals)) != goals.size:
+        raise ValueError(f"goals must be distinct states in [0, {S}), got {goals.tolist()[:10]}")
+    for key in ("logits", "log_ratio"):
+        if tables[key].shape != (S, A, goals.size):
+            raise ValueError(f"{key} must have the shape (S, A, K) = {(S, A, goals.size)}, got {tables[key].shape}")
+    if not np.isfinite(tables["logits"]).all():
+        raise ValueError("logits must be finite everywhere (the learned critic's table)")
     return tables
 
 
@@ -98,7 +136,7 @@ def grid_layout(tables: dict[str, np.ndarray], metrics: dict[str, Any]) -> tuple
     ``metrics["config"]`` with ``gridworlds.make`` and checked against ``P`` (a map whose dynamics differ is refused,
     since the arrows would then be drawn on the wrong cells).
     """
-    S = tables["P"].shape[0]
+    S = tables["P"].shape[0] if "P" in tables else int(tables["P_shape"][1])
     if "walls" in tables:
         walls = tables["walls"].astype(bool)
         # States are the free cells numbered row by row (gridworlds.GridWorldEnv), so walls alone give the cells.
@@ -144,6 +182,19 @@ def equivalent_actions(P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return equiv, stays
 
 
+def sparse_equivalent_actions(P_rows: scipy.sparse.csr_array, S: int, A: int) -> tuple[np.ndarray, np.ndarray]:
+    """``equivalent_actions`` from the ``(S * A, S)`` sparse rows: ``equiv[s, a]`` the lowest action whose row equals
+    row ``a``'s (within 1e-12), ``stays[s, a]`` whether ``P[s, a, s] = 1``."""
+    equiv = np.tile(np.arange(A), (S, 1))
+    for a in range(A):  # A^2 sparse row differences, each over all states at once
+        for b in range(a):
+            diff = abs(P_rows[np.arange(S) * A + a] - P_rows[np.arange(S) * A + b])
+            same = np.asarray(diff.max(axis=1).todense()).ravel() <= 1e-12
+            equiv[:, a] = np.where(same & (equiv[:, a] == a), b, equiv[:, a])
+    stays = np.abs(P_rows[np.arange(S * A), np.repeat(np.arange(S), A)] - 1.0).reshape(S, A) <= 1e-12
+    return equiv, stays
+
+
 def tables_to_show(tables: dict[str, np.ndarray]) -> tuple[list[dict], list[dict]]:
     """The learned tables and the exact references the page offers, each ``{"key", "label", "table", "note"}``.
 
@@ -177,6 +228,8 @@ def build_payload(tables: dict[str, np.ndarray], metrics: dict[str, Any]) -> dic
     Per learned table and per exact reference: the table ``(S, A, G)`` as float32, its greedy actions ``(S, G)``
     and the exact probability ``(S, G)`` that those actions reach each goal within the run's horizon.
     """
+    if "goals" in tables:
+        return _sampled_payload(tables, metrics)
     P = tables["P"].astype(np.float64)
     S, A, _ = P.shape
     config = metrics.get("config", {})
@@ -216,6 +269,53 @@ def build_payload(tables: dict[str, np.ndarray], metrics: dict[str, Any]) -> dic
         "references": [encoded(v, t) for v, t in zip(references, values[len(learned) :], strict=True)],
         "held_out_goals": held_out_goals(tables),
         "observation": str(tables.get("observation", "onehot")),
+        "goals": None,  # every state is a goal column
+        "metrics": _json_safe(_page_metrics(metrics)),
+        "config": _json_safe(config),
+    }
+
+
+def _sampled_payload(tables: dict[str, np.ndarray], metrics: dict[str, Any]) -> dict[str, Any]:
+    """``build_payload`` for a run on sampled goals: ``PAGE_GOALS`` of its goal columns, ``(S, A, K)``, and the
+    greedy actions and reach probabilities ``(S, K)`` of each table from the sparse solves."""
+    P_rows, S, A = exact.check_sparse_transitions(sparse_transitions(tables))
+    sampled = np.asarray(tables["goals"], dtype=np.int64)
+    # PAGE_GOALS of them, evenly spaced in the run's list (which large_map sorts by state: spread over the map)
+    shown = np.unique(np.linspace(0, sampled.size - 1, min(sampled.size, PAGE_GOALS)).round().astype(np.int64))
+    goals = sampled[shown]
+    config = metrics.get("config", {})
+    horizon = int(config.get("horizon", DEFAULT_HORIZON))
+    walls, cells = grid_layout(tables, metrics)
+    views = [
+        ("critic", "critic", tables["logits"], "the learned logits f on the sampled goals"),
+        ("data", "data policy", tables["log_ratio"], "log R = log(M / m) of the data policy on the sampled goals"),
+    ]
+    encoded, finite = [], []
+    for key, label, table, note in views:
+        table = np.asarray(table, dtype=np.float64)[:, :, shown]
+        finite.append(table[np.isfinite(table)])
+        greedy = exact.greedy_actions(table)
+        reach = exact.sparse_reach_probability(P_rows, greedy, horizon, goals)
+        encoded.append({"key": key, "label": label, "note": note, "table": _b64(table, np.float32),
+                        "greedy": _b64(greedy, np.uint8), "reach": _b64(reach, np.float32)})  # fmt: skip
+    equiv, stays = sparse_equivalent_actions(P_rows, S, A)
+    return {
+        "n_states": S,
+        "n_actions": A,
+        "height": int(walls.shape[0]),
+        "width": int(walls.shape[1]),
+        "cells": cells.tolist(),
+        "action_names": list(gridworlds.ACTION_NAMES[:A]),
+        "gamma": float(tables["gamma"]),
+        "horizon": horizon,
+        "colour_range": _colour_range(np.concatenate(finite)),
+        "equiv": _b64(equiv, np.uint8),
+        "stays": _b64(stays, np.uint8),
+        "learned": encoded[:1],
+        "references": encoded[1:],
+        "held_out_goals": [],
+        "observation": str(tables.get("observation", "onehot")),
+        "goals": goals.tolist(),
         "metrics": _json_safe(_page_metrics(metrics)),
         "config": _json_safe(config),
     }
@@ -231,12 +331,13 @@ def held_out_goals(tables: dict[str, np.ndarray]) -> list[int]:
 
 
 def _page_metrics(metrics: dict[str, Any]) -> dict[str, Any]:
-    """The metrics the summary lists: all but the configuration; of the seen and held-out blocks only Pearson,
-    excess loss and greedy reach (the page must fit one screen)."""
+    """The metrics the summary lists: all but the configuration and the list of sampled goals (the page names the
+    ones it shows); of the seen and held-out blocks only Pearson, excess loss and greedy reach (the page must fit one
+    screen)."""
     keep = ("n_goals", "pearson", "excess_loss", "reach_rate_learned")
     out = {}
     for key, value in metrics.items():
-        if key == "config":
+        if key in ("config", "goals"):
             continue
         out[key] = {k: v for k, v in value.items() if k in keep} if key in ("seen", "held_out") else value
     return out

@@ -30,7 +30,8 @@ The metrics are those of ``crl_compare.scoring.score`` restricted to the sampled
 Outputs: ``metrics.json`` (with ``n_goals`` and ``goals``), ``tables.npz`` (``goals``, the ``(S, A, K)`` columns
 ``logits``, ``log_ratio``, ``M``, ``m``, ``optimal_policy`` ``(S, K)``, ``P_sparse`` as ``P_data``, ``P_indices``,
 ``P_indptr``, ``P_shape``, and ``pi``, ``p_sa``, ``gamma``, ``cells``, ``walls``, ``loss_curve``) and
-``comparison.png``. The interactive explorer needs the dense tables: ``--html`` is refused here.
+``comparison.png``, and with ``--html`` ``explorer.html`` (``crl_compare.explorer`` on ``PAGE_GOALS`` of the sampled
+goals).
 """
 
 from __future__ import annotations
@@ -52,6 +53,7 @@ import torch  # noqa: E402
 
 from gridworlds import empirical_sa_distribution, exact  # noqa: E402
 
+from .explorer import write_explorer  # noqa: E402
 from .scoring import score  # noqa: E402
 
 #: Goals compared when a map above the dense limit is run without ``--goals``.
@@ -183,11 +185,6 @@ def run(
             "a comparison on sampled goals (--goals, or a map above the dense limit) runs --method mc on one-hot "
             "states without held-out goals only"
         )
-    if settings.html:
-        raise ValueError(
-            "--html: the explorer needs the dense (S, A, S) tables; a comparison on sampled goals writes "
-            "metrics.json, tables.npz and comparison.png only"
-        )
     base = env.unwrapped
     k = int(settings.goals) if settings.goals else min(DEFAULT_GOALS, base.n_states)
     goals = choose_goals(base.n_states, k, config.seed)
@@ -253,7 +250,8 @@ def format_table(metrics: dict[str, Any]) -> str:
 
 
 def write_outputs(result: dict[str, Any], settings: Any) -> list[Path]:
-    """``metrics.json`` (atomically), ``tables.npz`` and ``comparison.png`` in ``settings.out``. The tables are not
+    """``metrics.json`` (atomically), ``tables.npz``, ``comparison.png`` and with ``settings.html`` ``explorer.html``
+    in ``settings.out``. The tables are not
     compressed: zlib took 9 s for the three ``(S, A, 100)`` float64 columns of ``large_maze`` (40 MB each)."""
     out = Path(settings.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -262,7 +260,10 @@ def write_outputs(result: dict[str, Any], settings: Any) -> list[Path]:
     tmp.replace(out / "metrics.json")
     np.savez(out / "tables.npz", **result["tables"])
     comparison_figure(result, out / "comparison.png", goal=settings.goal)
-    return [out / "metrics.json", out / "tables.npz", out / "comparison.png"]
+    written = [out / "metrics.json", out / "tables.npz", out / "comparison.png"]
+    if settings.html:
+        written.append(Path(write_explorer(out / "tables.npz", out / "metrics.json", out / "explorer.html")))
+    return written
 
 
 def _goal_map(env: Any, values: np.ndarray) -> np.ndarray:

@@ -4,7 +4,9 @@
   "use strict";
   const D = JSON.parse(document.getElementById("crl-data").textContent);
 
-  // Big tables travel as base64 of little-endian C-order arrays: index (s, a, g) is (s * A + a) * S + g.
+  // Big tables travel as base64 of little-endian C-order arrays (S, A, G): index (s, a, goal g) is
+  // (s * A + a) * G + col[g], where the G goal columns are every state (a dense run: col[g] = g) or the sampled goals
+  // D.goals (a run on sampled goals: col[g] = -1 for a state that is not one).
   function decode(text, Type) {
     const bin = atob(text);
     const bytes = new Uint8Array(bin.length);
@@ -12,6 +14,11 @@
     return new Type(bytes.buffer);
   }
   const S = D.n_states, A = D.n_actions, H = D.height, W = D.width;
+  const goals = D.goals || Array.from({ length: S }, function (_, g) { return g; });
+  const G = goals.length;
+  const col = new Int32Array(S).fill(-1);
+  goals.forEach(function (g, j) { col[g] = j; });
+  const sampled = D.goals !== null && D.goals !== undefined;
   const equiv = decode(D.equiv, Uint8Array);
   const stays = decode(D.stays, Uint8Array);
   // Learned tables (the critic; for a TD run also the Monte Carlo critic) and exact references (the data policy's
@@ -27,12 +34,13 @@
   cells.forEach(function (rc, s) { stateOf[rc[0] * W + rc[1]] = s; });
   const DELTAS = [[-1, 0], [0, 1], [1, 0], [0, -1], [0, 0]];
   const GLYPHS = ["\u2191", "\u2192", "\u2193", "\u2190", "\u25cf"];
-  const idx = function (s, a, g) { return (s * A + a) * S + g; };
+  const idx = function (s, a, g) { return (s * A + a) * G + col[g]; };  // g must be a goal column
   const cfg = D.config || {};
   const heldOut = new Set(D.held_out_goals || []);  // goals that were never a future in the training pairs
   const clampState = function (v, dflt) { return Number.isInteger(v) && v >= 0 && v < S ? v : dflt; };
   const sel = { s: clampState(cfg.state, 0), a: Number.isInteger(cfg.action) && cfg.action < A ? cfg.action : A - 1,
                 g: clampState(cfg.goal, S - 1), ref: 0, learned: 0 };
+  if (col[sel.g] < 0) sel.g = goals[G - 1];
 
   function fmt(v) { return Number.isFinite(v) ? v.toFixed(4) : (v < 0 ? "-inf" : (v > 0 ? "inf" : "nan")); }
   function pct(v) { return (100 * v).toFixed(1) + "%"; }
@@ -65,7 +73,8 @@
     if (parent) parent.appendChild(e);
     return e;
   }
-  const CELL_PX = Math.max(8, Math.floor(Math.min(210 / W, 210 / H)));
+  // At least 8 px a cell on the course's maps; a large map (large_maze, 141 x 141) gets 210 px whatever its size.
+  const CELL_PX = W > 26 || H > 26 ? 210 / Math.max(W, H) : Math.max(8, Math.floor(Math.min(210 / W, 210 / H)));
   function makeGrid(container, id, caption, onClick, onHover) {
     const wrap = el("div", { class: "map", id: id }, container, false);
     el("div", { class: "caption" }, wrap, false).textContent = caption;
@@ -162,7 +171,7 @@
   };
   ratioLegend(ratioRow);
   const policyRow = document.getElementById("policy-maps");
-  const chooseGoal = function (g) { sel.g = g; update(); };
+  const chooseGoal = function (g) { if (col[g] >= 0) { sel.g = g; update(); } };  // only a goal column
   const pol = {
     learned: makeGrid(policyRow, "policy-learned", "greedy on learned f", chooseGoal),
     exact: makeGrid(policyRow, "policy-exact", "greedy on exact log R", chooseGoal),
@@ -205,6 +214,14 @@
   function updateRatioMaps() {
     const r = refs[sel.ref], s = sel.s, a = sel.a;
     for (let g = 0; g < S; g++) {
+      if (col[g] < 0) {  // not among the sampled goals
+        for (const k in maps) {
+          maps[k].rects[g].setAttribute("fill", "#d9d9d9");
+          maps[k].rects[g].setAttribute("data-value", "");
+          maps[k].titles[g].textContent = "state " + where(g) + ": not among the sampled goals";
+        }
+        continue;
+      }
       const e = r.table[idx(s, a, g)], f = L.table[idx(s, a, g)], d = f - e;
       const values = { exact: e, learned: f, diff: d };
       for (const k in maps) {
@@ -218,12 +235,18 @@
     for (const k in maps) {
       maps[k].overlay.replaceChildren();
       heldOut.forEach(function (g) { heldOutMark(maps[k], g); });
+      if (sampled && CELL_PX < 8) {  // cells of a pixel or two: a ring shows where each sampled goal is
+        goals.forEach(function (g) {
+          el("circle", { class: "goal-ring", cx: cells[g][1] + 0.5, cy: cells[g][0] + 0.5, r: 6 / CELL_PX,
+                         "data-goal": g }, maps[k].overlay);
+        });
+      }
       outline(maps[k], s, "sel-s");
       label(maps[k], s, "s", "#000");
       if (sel.g !== s) outline(maps[k], sel.g, "sel-g");
     }
     document.getElementById("ratio-heading").textContent = "from s = " + where(s) + ", action a = " +
-      D.action_names[a] + ": every goal g  (" + (learnedViews.length > 1 ? L.label + " against " : "exact: ") +
+      D.action_names[a] + (sampled ? ": the " + G + " sampled goals g  (" : ": every goal g  (") + (learnedViews.length > 1 ? L.label + " against " : "exact: ") +
       r.label + ")";
   }
 
@@ -233,11 +256,11 @@
     let disagree = 0;
     for (const k in pol) pol[k].overlay.replaceChildren();
     for (let s = 0; s < S; s++) {
-      const aL = L.greedy[s * S + g], aE = r.greedy[s * S + g];
+      const aL = L.greedy[s * G + col[g]], aE = r.greedy[s * G + col[g]];
       const differ = s !== g && equiv[s * A + aL] !== equiv[s * A + aE];  // at g no arrow is drawn
       disagree += differ ? 1 : 0;
       for (const k in pol) {
-        const v = views[k], act = v.greedy[s * S + g], p = v.reach[s * S + g];
+        const v = views[k], act = v.greedy[s * G + col[g]], p = v.reach[s * G + col[g]];
         pol[k].rects[s].setAttribute("fill", reachColour(p));
         pol[k].rects[s].setAttribute("data-value", p.toFixed(4));
         pol[k].rects[s].setAttribute("data-disagree", differ ? "1" : "0");
@@ -251,11 +274,11 @@
       label(pol[k], g, "G", "#000");
       const v = views[k];
       let total = 0;
-      for (let s = 0; s < S; s++) if (s !== g) total += v.reach[s * S + g];
+      for (let s = 0; s < S; s++) if (s !== g) total += v.reach[s * G + col[g]];
       pol[k].sub.textContent = "mean reach to g: " + pct(S > 1 ? total / (S - 1) : 1);
     }
     const heading = document.getElementById("policy-heading");
-    heading.textContent = "goal g = " + where(g) + ": greedy action from every start, over the exact probability " +
+    heading.textContent = "goal g = " + where(g) + (sampled ? " (one of " + G + " sampled goals)" : "") + ": greedy action from every start, over the exact probability " +
       "of reaching g within " + D.horizon + " steps (" + (learnedViews.length > 1 ? L.label + " against " : "exact: ") + r.label + "); disagree at " + disagree + " of " + (S - 1) + " starts";
     heading.setAttribute("data-disagree", disagree);
     heading.setAttribute("data-held-out", heldOut.has(g) ? "1" : "0");
@@ -265,8 +288,8 @@
   function updateReadout() {
     // Rows: the three quantities; columns: the selected goal and the goal under the pointer (if any).
     const r = refs[sel.ref], s = sel.s, a = sel.a;
-    const goals = hoverGoal === null ? [sel.g] : [sel.g, hoverGoal];
-    const cols = goals.map(function (g) {
+    const shownGoals = hoverGoal === null || col[hoverGoal] < 0 ? [sel.g] : [sel.g, hoverGoal];
+    const cols = shownGoals.map(function (g) {
       const e = r.table[idx(s, a, g)], f = L.table[idx(s, a, g)];
       return { g: g, exact: e, learned: f, diff: f - e };
     });
@@ -293,7 +316,7 @@
   canvas.width = CW * dpr; canvas.height = CH * dpr;
   const ctx = canvas.getContext("2d");
   const M = { l: 46, r: 8, t: 8, b: 34 };
-  const N = S * A * S;
+  const N = S * A * G;
   const px = new Float32Array(N), py = new Float32Array(N);
   let background = null;
   function layoutScatter() {
@@ -339,8 +362,8 @@
     ctx.drawImage(background, 0, 0);
     ctx.scale(dpr, dpr);
     ctx.fillStyle = "#e66101";
-    for (let g = 0; g < S; g++) {
-      const i = idx(sel.s, sel.a, g);
+    for (let j = 0; j < G; j++) {
+      const i = (sel.s * A + sel.a) * G + j;
       if (px[i] === px[i]) ctx.fillRect(px[i] - 2, py[i] - 2, 4, 4);
     }
     const i = idx(sel.s, sel.a, sel.g);
@@ -357,7 +380,7 @@
     }
     return best;
   }
-  function triple(i) { const g = i % S, sa = (i - g) / S; return [Math.floor(sa / A), sa % A, g]; }
+  function triple(i) { const j = i % G, sa = (i - j) / G; return [Math.floor(sa / A), sa % A, goals[j]]; }
   function pointer(ev) {
     const box = canvas.getBoundingClientRect();
     return nearest(ev.clientX - box.left, ev.clientY - box.top);
@@ -431,7 +454,13 @@
     const dirs = { ArrowUp: 0, ArrowRight: 1, ArrowDown: 2, ArrowLeft: 3 };
     if (ev.key in dirs) {
       ev.preventDefault();
-      if (ev.shiftKey) sel.g = move(sel.g, dirs[ev.key]); else sel.s = move(sel.s, dirs[ev.key]);
+      if (ev.shiftKey) {  // the next goal column that way (on a run on sampled goals, the next sampled goal)
+        let g = sel.g;
+        for (let next = move(g, dirs[ev.key]); next !== g; next = move(g, dirs[ev.key])) {
+          g = next;
+          if (col[g] >= 0) { sel.g = g; break; }
+        }
+      } else sel.s = move(sel.s, dirs[ev.key]);
       update();
     } else if (/^[1-9]$/.test(ev.key) && +ev.key <= A) {
       sel.a = +ev.key - 1; update();
@@ -461,8 +490,9 @@
     state: function () {
       return { s: sel.s, a: sel.a, g: sel.g, reference: refs[sel.ref].key, learned: L.key };
     },
-    select: function (s, a, g) { sel.s = s; sel.a = a; sel.g = g; update(); },
-    scatterPixel: function (s, a, g) { const i = idx(s, a, g); return [px[i], py[i]]; },
+    select: function (s, a, g) { sel.s = s; sel.a = a; if (col[g] >= 0) sel.g = g; update(); },
+    scatterPixel: function (s, a, g) { if (col[g] < 0) return null; const i = idx(s, a, g); return [px[i], py[i]]; },
+    goals: goals.slice(),
     ready: true,
   };
 })();

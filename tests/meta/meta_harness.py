@@ -150,6 +150,15 @@ def submission_path(impl: str) -> str:
     return os.path.join(REPO, impl) if impl in ("solutions", "assignment") else os.path.abspath(impl)
 
 
+@functools.cache
+def question_files(question: str) -> tuple[str, ...]:
+    """The graded test file(s) of ``question``, relative to the grader's root (``tests/questions/test_q2_*.py``)."""
+    found = sorted(Path(REPO, "tests", "questions").glob(f"test_{question}_*.py"))
+    if not found:
+        raise ValueError(f"no graded test file tests/questions/test_{question}_*.py")
+    return tuple(f"tests/questions/{p.name}" for p in found)
+
+
 # -- gradings --------------------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class Grading:
@@ -168,7 +177,11 @@ class Grading:
     stop_when: str = ""
 
     def args(self, json_path: str) -> list[str]:
-        args = ["tests/questions", f"--impl={submission_path(self.impl)}", f"--gradescope-json={json_path}"]
+        # A grading of some questions collects only their test files (and selects them with -k as well), as
+        # crl-grade --questions does: collecting every file made a one-question session three times as long (a Q2
+        # session took 4.7 s against 1.5 s, 18 Dec 2026), which over the run's ~180 such gradings was most of its CPU.
+        files = [f for q in self.questions for f in question_files(q)] if self.questions else ["tests/questions"]
+        args = [*files, f"--impl={submission_path(self.impl)}", f"--gradescope-json={json_path}"]
         args += ["-q", "-p", "no:cacheprovider", "-p", "no:randomly"]
         if self.questions:
             args += ["-k", " or ".join(self.questions)]

@@ -99,6 +99,28 @@ def write_run(out: Path, layout: str = "maze", td: bool = False, seed: int = 0, 
     return explorer.write_explorer(out / "tables.npz", out / "metrics.json", out / "explorer.html")
 
 
+def write_sampled_run(out: Path, goals: tuple[int, ...], layout: str = "maze", seed: int = 2) -> tuple[Path, dict]:
+    """A run on sampled goals as ``crl_compare.large_map`` writes it (``(S, A, K)`` columns, a sparse ``P``), on a map
+    small enough for the dense truth; returns the page and the dense tables (every goal) it was cut from."""
+    env = gridworlds.make(layout, slip=0.1)
+    P, S, A = env.P, env.n_states, env.n_actions
+    rng = np.random.default_rng(seed)
+    pi = np.full((S, A), 1.0 / A)
+    M = exact.discounted_occupancy(P, pi, GAMMA)
+    p_sa = rng.dirichlet(np.full(S * A, 5.0)).reshape(S, A)
+    log_R = np.log(M) - np.log(np.einsum("sa,sax->x", p_sa, M))
+    dense = {"P": P, "log_ratio": log_R, "logits": log_R + rng.normal(0, 0.4, P.shape)}
+    cols = np.asarray(goals, dtype=np.int64)
+    rows = env.P_sparse
+    tables = {"goals": cols, "logits": dense["logits"][:, :, cols], "log_ratio": log_R[:, :, cols], "P_data": rows.data,
+              "P_indices": rows.indices, "P_indptr": rows.indptr, "P_shape": np.asarray(rows.shape, dtype=np.int64),
+              "gamma": np.float64(GAMMA), "cells": env.cells, "walls": env.walls}  # fmt: skip
+    out.mkdir(parents=True, exist_ok=True)
+    np.savez(out / "tables.npz", **tables)
+    (out / "metrics.json").write_text(json.dumps(_metrics(layout, n_goals=len(goals), goals=list(goals))))
+    return explorer.write_explorer(out / "tables.npz", out / "metrics.json", out / "explorer.html"), dense
+
+
 @pytest.fixture(scope="module")
 def mc_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("explorer_mc")
@@ -154,6 +176,26 @@ def test_map_comes_from_the_walls_key_when_saved(tmp_path, mc_run):
     np.savez(tmp_path / "t.npz", **tables, walls=walls)
     with pytest.raises(ValueError, match="free cells of the"):
         explorer.write_explorer(tmp_path / "t.npz", None, tmp_path / "x.html")
+
+
+def test_sampled_goal_pages_use_the_sparse_rows_and_show_at_most_page_goals(tmp_path):
+    env = gridworlds.make("maze", slip=0.1)
+    equiv, stays = explorer.sparse_equivalent_actions(env.P_sparse.tocsr(), env.n_states, env.n_actions)
+    want_equiv, want_stays = explorer.equivalent_actions(env.P)  # from the dense table
+    np.testing.assert_array_equal(equiv, want_equiv)
+    np.testing.assert_array_equal(stays, want_stays)
+    assert stays.any() and (equiv != np.arange(env.n_actions)).any()  # walls make both cases occur
+    goals = tuple(range(3, 3 + explorer.PAGE_GOALS + 5))
+    write_sampled_run(tmp_path, goals)
+    payload = explorer.build_payload(explorer.load_tables(tmp_path / "tables.npz"), {})
+    spaced = [goals[round(k * (len(goals) - 1) / (explorer.PAGE_GOALS - 1))] for k in range(explorer.PAGE_GOALS)]
+    assert payload["goals"] == spaced and spaced[0] == goals[0] and spaced[-1] == goals[-1]
+    with np.load(tmp_path / "tables.npz") as npz:
+        bad = dict(npz)
+    bad["logits"] = bad["logits"][:, :, :-1]
+    np.savez(tmp_path / "bad.npz", **bad)
+    with pytest.raises(ValueError, match=r"logits must have the shape \(S, A, K\)"):
+        explorer.load_tables(tmp_path / "bad.npz")
 
 
 def test_command_line_builds_the_page(mc_run, capsys):
@@ -444,3 +486,28 @@ def test_held_out_goals_are_marked(browser, tmp_path):
     )
     assert width <= 1280 and height <= 800, (width, height)  # the split metrics still fit one screen
     save_screenshot(browser, tmp_path, "explorer_synthetic_held_out.png")
+
+
+def test_a_run_on_sampled_goals_shows_those_goals_only(browser, tmp_path):
+    """Only the sampled goals are coloured and can be chosen; their values, arrows and reach probabilities are those
+    of the dense truth's columns (the map is small enough to have one)."""
+    goals = (0, 17, 33, 40)
+    page, dense = write_sampled_run(tmp_path, goals)
+    open_page(browser, page)
+    assert console_errors(browser) == []
+    assert browser.execute_script("return window.crlExplorer.goals") == list(goals)
+    for s, a in ((5, 1), (22, 4)):
+        browser.find_element("css selector", f"#map-exact rect[data-state='{s}']").click()
+        browser.find_element("css selector", f"#action-{a}").click()
+        shown = attributes(browser, "#map-learned rect.cell", "data-state", "data-value")
+        coloured = sorted(int(state) for state, value in shown if value)
+        assert coloured == sorted(goals)
+        values = {int(state): float(value) for state, value in shown if value}
+        np.testing.assert_allclose([values[g] for g in goals], dense["logits"][s, a, list(goals)], atol=6e-5)
+    for g in (17, 40):
+        check_goal_views(browser, dense, g, "logits", "log_ratio")  # arrows, reach and marks against the dense truth
+    browser.find_element("css selector", "#policy-exact rect[data-state='21']").click()  # not a sampled goal
+    assert browser.execute_script("return window.crlExplorer.state().g") == 40
+    assert "4 sampled goals" in browser.find_element("id", "policy-heading").text
+    assert browser.execute_script("return window.crlExplorer.scatterPixel(5, 1, 21)") is None
+    assert console_errors(browser) == []

@@ -161,7 +161,7 @@ def test_a_tiny_large_maze_run_writes_its_files_without_a_dense_table(tmp_path, 
     monkeypatch.setattr(gridworlds.GridWorldEnv, "_build_transitions", refuse)
     argv = ["--layout", "large_maze", "--goals", "3", "--n-trajectories", "200", "--length", "20", "--n-steps", "3"]
     argv += ["--batch-size", "32", "--hidden", "16", "--repr-dim", "8", "--horizon", "1000", "--n-threads", "1"]
-    argv += ["--impl", "solutions", "--quiet", "--out", str(tmp_path)]
+    argv += ["--impl", "solutions", "--quiet", "--out", str(tmp_path), "--html"]
     assert cli.main(argv) == 0
     assert "compared on 3 sampled goals" in capsys.readouterr().out
     metrics = json.loads((tmp_path / "metrics.json").read_text())
@@ -171,11 +171,15 @@ def test_a_tiny_large_maze_run_writes_its_files_without_a_dense_table(tmp_path, 
         assert npz["logits"].shape == npz["log_ratio"].shape == (10**4, 5, 3)
         assert tuple(npz["P_shape"]) == (5 * 10**4, 10**4) and "P" not in npz.files
     assert (tmp_path / "comparison.png").stat().st_size > 0
-    # The explorer needs the dense tables and other methods the dense P: clear errors before any training.
-    for extra in (["--html"], ["--method", "td"]):
-        monkeypatch.setattr(cli, "train", None)  # would fail if reached
-        assert cli.main(["--layout", "large_maze", "--n-trajectories", "10", "--out", str(tmp_path), *extra]) == 2
-        assert "sampled goals" in capsys.readouterr().err
+    # the explorer's page, built from the sparse rows (its browser test: test_explorer.py, on a map with a dense truth)
+    page = (tmp_path / "explorer.html").read_text()
+    payload = json.loads(page.split('id="crl-data">', 1)[1].split("</script>", 1)[0])
+    assert payload["n_states"] == 10**4 and payload["goals"] == metrics["goals"] and len(payload["cells"]) == 10**4
+    # Other methods need the dense P: a clear error before any training.
+    monkeypatch.setattr(cli, "train", None)  # would fail if reached
+    argv = ["--layout", "large_maze", "--n-trajectories", "10", "--out", str(tmp_path), "--method", "td"]
+    assert cli.main(argv) == 2
+    assert "sampled goals" in capsys.readouterr().err
 
 
 def test_a_map_above_the_dense_limit_samples_100_goals_by_itself(no_dense_tables, monkeypatch):
