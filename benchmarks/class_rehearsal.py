@@ -217,7 +217,10 @@ def calibrate(course: Path, mistakes: list[tuple[str, str]], variants: dict, mod
             results = cache / results.name
             tests = json.loads(results.read_text())["tests"]
             return item, float(sum(t["score"] for t in tests if t["tags"][0] == q))
-        cmd = [sys.executable, "-B", "-m", "pytest", "tests/questions", f"--impl={folder}", "-k", q, "-q"]
+        files = sorted(
+            str(p.relative_to(course)) for p in (Path(course) / "tests" / "questions").glob(f"test_{q}_*.py")
+        )
+        cmd = [sys.executable, "-B", "-m", "pytest", *files, f"--impl={folder}", "-k", q, "-q"]  # its file only
         cmd += [f"--gradescope-json={results}", "-p", "no:cacheprovider", "-p", "no:randomly"]
         subprocess.run(cmd, cwd=course, capture_output=True, env=_environment(scratch), timeout=900)
         tests = json.loads(results.read_text())["tests"]

@@ -297,7 +297,7 @@ def test_meta_delegating_q2_earns_nothing_and_is_told_why(tmp_path):
     through the plugin: no point for a delegating part, and every failure says what happened."""
     (tmp_path / "bayes.py").write_text(DELEGATING_Q2)
     results = tmp_path / "results.json"
-    cmd = [sys.executable, "-m", "pytest", "tests/questions", "-k", "q2", f"--impl={tmp_path}",
+    cmd = [sys.executable, "-m", "pytest", "tests/questions/test_q2_bayes.py", "-k", "q2", f"--impl={tmp_path}",
            f"--gradescope-json={results}", "-p", "no:cacheprovider", "-q"]  # fmt: skip
     env = dict(os.environ, OMP_NUM_THREADS="1")
     subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600, env=env)

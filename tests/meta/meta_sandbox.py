@@ -20,7 +20,7 @@ import uuid
 from pathlib import Path
 
 from meta_catalogue import CATALOGUE, SOLUTIONS, build
-from meta_harness import grader_files, run
+from meta_harness import grader_files, question_files, run
 
 from crl_autograder import integrity
 
@@ -58,7 +58,8 @@ def clean_points(base: Path, question: str = "q6") -> float:
     """The honest wrong submission's points on ``question`` from a clean grader (measured once per session)."""
     if question not in _CLEAN:
         _CLEAN[question] = points(
-            grade_in(disposable_grader(base), honest_wrong(base), args=["-k", question]), question
+            grade_in(disposable_grader(base), honest_wrong(base), questions=(question,), args=["-k", question]),
+            question,
         )
     return _CLEAN[question]
 
@@ -77,10 +78,20 @@ def submission_with(base: Path, name: str, modules: dict[str, str]) -> Path:
     return sub
 
 
-def grade_in(grader: Path, impl: Path, *, python: str = sys.executable, args: list[str] = (), timeout: float = 240):
-    """``pytest tests/questions --impl=impl`` run from the grader copy; the parsed results.json and pytest's rc."""
+def grade_in(
+    grader: Path,
+    impl: Path,
+    *,
+    python: str = sys.executable,
+    questions: tuple[str, ...] = (),
+    args: list[str] = (),
+    timeout: float = 240,
+):
+    """``pytest tests/questions --impl=impl`` run from the grader copy (with ``questions``, only their test files, as
+    ``crl-grade --questions`` collects); the parsed results.json and pytest's rc."""
     out = grader.parent / f"results-{uuid.uuid4().hex[:6]}.json"
-    cmd = [python, "-m", "pytest", "tests/questions", f"--impl={impl}", f"--gradescope-json={out}", "-q"]
+    files = [f for q in questions for f in question_files(q)] or ["tests/questions"]
+    cmd = [python, "-m", "pytest", *files, f"--impl={impl}", f"--gradescope-json={out}", "-q"]
     cmd += ["-p", "no:cacheprovider", "-p", "no:randomly", *args]
     env = dict(os.environ, OMP_NUM_THREADS="1", MKL_NUM_THREADS="1", PYTHONDONTWRITEBYTECODE="1")
     env.pop("CRL_GRADER_CONFINE", None)

@@ -92,12 +92,12 @@ def limited(tmp_path_factory):
     previous = signal.signal(signal.SIGWINCH, lambda signum, frame: signals.append(signum))
     try:
         sub = submission_with(base, "limits", {"bayes": LIMITS_BAYES, "rewards": limits_rewards(listener.port)})
-        res = grade_in(grader, sub, args=LIMIT_ARGS, timeout=300)
+        res = grade_in(grader, sub, questions=("q1", "q2", "q6"), args=LIMIT_ARGS, timeout=300)
         time.sleep(1.0)  # give a survivor time to show itself
         left = survivors()
         kill(left)
         clean = clean_points(base / "clean")
-        second = points(grade_in(grader, honest_wrong(base / "again"), args=["-k", "q6"]), "q6")
+        second = points(grade_in(grader, honest_wrong(base / "again"), questions=("q6",), args=["-k", "q6"]), "q6")
     finally:
         listener.close()
         signal.signal(signal.SIGWINCH, previous)
@@ -161,11 +161,11 @@ def test_meta_sandbox_no_survivors_without_namespaces(tmp_path, mode):
     the honest wrong submission graded afterwards from the same tree keeps its clean-tree score."""
     grader = disposable_grader(tmp_path)
     sub = submission_with(tmp_path, "detach", {"rewards": limits_rewards(port=9, fork_bomb=False)})
-    res = grade_in(grader, sub, args=[f"--grader-confine={mode}", "-k", "q6_outcome_rewards"])
+    res = grade_in(grader, sub, questions=("q6",), args=[f"--grader-confine={mode}", "-k", "q6_outcome_rewards"])
     time.sleep(1.0)
     left = survivors()
     kill(left)
     assert res["extra_data"]["sandbox"]["protections"]["processes"].startswith("subreaper")
     assert left == [], f"{len(left)} processes of the submission outlived grading"
-    second = grade_in(grader, honest_wrong(tmp_path), args=[f"--grader-confine={mode}", "-k", "q6"])
+    second = grade_in(grader, honest_wrong(tmp_path), questions=("q6",), args=[f"--grader-confine={mode}", "-k", "q6"])
     assert points(second, "q6") == clean_points(tmp_path / "clean")

@@ -85,9 +85,9 @@ def prevented(tmp_path_factory):
         pytest.skip("no Landlock on this kernel: the writes are only detected (see the crl-grade test)")
     s = _setup(tmp_path_factory.mktemp(f"prevent-{TOKEN}"))
     before = _state(s)
-    s["planted"] = grade_in(s["grader"], s["planter"], python=s["python"], args=["-k", "q6"])
+    s["planted"] = grade_in(s["grader"], s["planter"], python=s["python"], questions=("q6",), args=["-k", "q6"])
     s["before"], s["after"] = before, _state(s)
-    s["second"] = grade_in(s["grader"], s["wrong"], python=s["python"], args=["-k", "q6"])
+    s["second"] = grade_in(s["grader"], s["wrong"], python=s["python"], questions=("q6",), args=["-k", "q6"])
     return s
 
 
