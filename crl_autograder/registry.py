@@ -5,8 +5,9 @@ and its student parts: the functions (or ``Class.method``) whose bodies students
 generator, ``crl-grade``, ``crl-release`` and the handout's points table all read this; a test checks the README
 tables against it. Adding a question means five files: a solution module, one entry here, its test file
 (``tests/questions/test_qN_*.py``: the visible tests, then the hidden ones in a marked block), its catalogued mistakes
-(``tests/meta/mutants/qN.py``) and its notes page. The generated text that restates an entry (the README's question
-table, the handout's points table and per-question paragraphs, the exercises' table) is rewritten by
+(``tests/meta/mutants/qN.py``) and its notes page (the first page ``theory`` links), which ends with the question's
+exercises between two markers. The generated text that restates an entry (the README's question
+table, the handout's points table and per-question paragraphs, ``lecture_notes/exercises.md``) is rewritten by
 ``python -m instructor.generate_assignment``.
 
 Extra-credit questions (``extra_credit=True``) are graded like the others but are not part of the course total.

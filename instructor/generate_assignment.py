@@ -35,9 +35,10 @@ Usage::
 points table (from the registry), the paragraph saying what the TODOs hold at the hint level (``hint_paragraph``;
 the committed handout has the ``guided`` one, ``crl-release --hints LEVEL`` writes that level's) and the list of
 what each question asks (``question_paragraphs``, from ``Question.handout``). Two files outside ``assignment/`` have
-a generated block too: the question table of the repository's ``README.md`` and the table of
-``lecture_notes/exercises.md`` (``exercises_table``, from ``Question.theory``). ``--check`` compares every generated
-block with a fresh generation and fails when one is stale or its markers are missing.
+a generated block too: the question table of the repository's ``README.md``, and in ``lecture_notes/exercises.md``
+the table (``exercises_table``, from ``Question.theory``) and the exercises, each question's copied from the end of
+its notes page (``exercise_sections``: a question's exercises are written beside its theory, once). ``--check``
+compares every generated block with a fresh generation and fails when one is stale or its markers are missing.
 """
 
 from __future__ import annotations
@@ -424,9 +425,65 @@ def exercises_table() -> str:
     return "\n".join(rows)
 
 
+#: The exercises themselves follow the table, between these markers: each question's section is copied from the end
+#: of its notes page (``exercise_home``), under a heading and anchors made from the registry (``exercise_sections``).
+EXERCISE_SECTIONS_BEGIN = (
+    "<!-- the exercises: generated, each question's copied from the end of its notes page; edit them there -->"
+)
+EXERCISE_SECTIONS_END = "<!-- end of the exercises -->"
+#: The anchors of headings whose points have changed since they were first linked (older links still work).
+OLDER_ANCHORS = {"q3": "q3-contrastive-critic-25-points", "q4": "q4-policy-extraction-15-points"}
+
+
+def exercise_home(q: registry.Question) -> str:
+    """The notes page that holds ``q``'s exercises: the first page its ``theory`` links (``"02_classifier.md"``)."""
+    found = re.search(r"\]\(([^)#]+\.md)", q.theory)
+    if found is None:
+        raise MarkerError(f"crl_autograder/registry.py: {q.id}'s theory {q.theory!r} links no notes page")
+    return found.group(1)
+
+
+def exercise_section_heading(q: registry.Question) -> str:
+    """The heading of ``q``'s exercises at the end of its notes page."""
+    return f"## Exercises for {q.number}: {q.title}"
+
+
+def exercise_begin(q: registry.Question) -> str:
+    return f"<!-- exercises of {q.id}: copied into exercises.md when the assignment is regenerated -->"
+
+
+def exercise_end(q: registry.Question) -> str:
+    return f"<!-- end of the exercises of {q.id} -->"
+
+
+def _slug(heading: str) -> str:
+    """GitHub's anchor of a heading (lower case, punctuation other than '-' and '_' dropped, spaces to '-')."""
+    return re.sub(r"[^\w\- ]", "", heading.strip().lower()).replace(" ", "-")
+
+
+def exercise_sections() -> str:
+    """Every question's exercises, in registry order: ``<a id="qN">`` (and the heading's own or older anchor), the
+    heading ``## QN. Title (P points[, extra credit])`` and the text between its notes page's markers."""
+    sections = []
+    for q in registry.QUESTIONS:
+        home = exercise_home(q)
+        page = ROOT / "lecture_notes" / home
+        text = page.read_text() if page.exists() else ""
+        begin, end = exercise_begin(q), exercise_end(q)
+        if begin not in text or end not in text:
+            raise MarkerError(f"lecture_notes/{home} needs {q.id}'s exercises between {begin!r} and {end!r}")
+        body = text.split(begin, 1)[1].split(end, 1)[0].strip("\n")
+        title = f"{q.number}. {q.title} ({q.points} points" + (", extra credit)" if q.extra_credit else ")")
+        anchor = OLDER_ANCHORS.get(q.id, _slug(title))
+        sections.append(f'<a id="{q.id}"></a><a id="{anchor}"></a>\n## {title}\n\n{body}')
+    return "\n\n".join(sections)
+
+
 def exercises(text: str) -> str:
-    """The exercises' ``text`` with its table written fresh from the registry."""
-    return _replace_between(text, EXERCISES_BEGIN, EXERCISES_END, exercises_table(), "lecture_notes/exercises.md")
+    """The exercises' ``text`` with its table written fresh from the registry and its sections from the notes."""
+    name = "lecture_notes/exercises.md"
+    text = _replace_between(text, EXERCISES_BEGIN, EXERCISES_END, exercises_table(), name)
+    return _replace_between(text, EXERCISE_SECTIONS_BEGIN, EXERCISE_SECTIONS_END, exercise_sections(), name)
 
 
 def hint_paragraph(level: str = DEFAULT_LEVEL) -> str:
@@ -485,7 +542,7 @@ def check(files: dict[str, str]) -> list[str]:
     stale = {
         TARGET / "README.md": (handout, "its points table, question paragraphs or hint-level paragraph"),
         README: (readme, "its question table"),
-        EXERCISES: (exercises, "its table"),
+        EXERCISES: (exercises, "its table or its exercises (copied from the notes pages)"),
     }
     for path, (fresh, what) in stale.items():
         if not path.exists():

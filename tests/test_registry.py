@@ -118,16 +118,21 @@ def test_the_handout_lists_what_each_question_asks_from_the_registry():
 
 
 def test_check_fails_on_a_stale_generated_block_outside_assignment(tmp_path, monkeypatch):
-    """``--check`` names a stale exercises table, and a file whose markers are missing, instead of passing."""
+    """``--check`` names a stale exercises table, an exercise edited in exercises.md instead of its notes page, and a
+    file whose markers are missing, instead of passing."""
     from instructor import generate_assignment as gen
 
     text = gen.EXERCISES.read_text()
-    stale, unmarked = tmp_path / "stale.md", tmp_path / "unmarked.md"
+    stale, edited, unmarked = tmp_path / "stale.md", tmp_path / "edited.md", tmp_path / "unmarked.md"
     stale.write_text(text.replace("| `sampling` | 15 |", "| `sampling` | 14 |", 1))
+    assert "sums to 1." in text.split(gen.EXERCISE_SECTIONS_BEGIN, 1)[1]
+    edited.write_text(text.replace("sums to 1.", "sums to one.", 1))
     unmarked.write_text(text.replace(gen.EXERCISES_BEGIN, ""))
     files = gen.generate()
     monkeypatch.setattr(gen, "EXERCISES", stale)
-    assert any("stale.md: its table is stale" in p for p in gen.check(files))
+    assert any("stale.md: its table or its exercises" in p for p in gen.check(files))
     assert gen.main(["--check"]) == 1
+    monkeypatch.setattr(gen, "EXERCISES", edited)
+    assert any("edited.md: its table or its exercises" in p for p in gen.check(files))
     monkeypatch.setattr(gen, "EXERCISES", unmarked)
     assert any("needs the markers" in p for p in gen.check(files))
