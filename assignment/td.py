@@ -27,8 +27,8 @@ Students write four parts:
 * ``critical_noise_std``: the noise level in the target logits at which the greedy bootstrap over tied actions
   stops contracting.
 
-The training loops that call them are given (``crl_compare.td``): they sample the batches, keep the Polyak-averaged
-target table and decay the learning rate.
+The training loops that call them are given (``scaffolding.td``: ``train_td``, ``sr_by_td``): they sample the
+batches, keep the Polyak-averaged target table and decay the learning rate.
 """
 
 from __future__ import annotations

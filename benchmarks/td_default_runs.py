@@ -1,4 +1,4 @@
-"""Q7 benchmark: the default ``crl-compare --method td`` run (``crl_compare.td.TDConfig()``, 12 000 steps) on
+"""Q7 benchmark: the default ``crl-compare --method td`` run (``scaffolding.config.TDConfig()``, 12 000 steps) on
 four_rooms, gamma 0.9, 30 000 uniform trajectories of 100 steps, one seed per invocation (each about a minute of CPU
 with the Monte Carlo table beside it), against the exact optimal ratio ``log(Q* / q)``.
 
