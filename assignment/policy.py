@@ -2,7 +2,7 @@
 # ruff: noqa: F401, F841
 r"""Question 4: policy extraction and the outer loop.
 
-Step 3 of the lecture's algorithm (Sec. 3.1) extracts a goal-conditioned policy from the critic,
+Step 3 of the lecture's algorithm (lecture Sec. 3.1) extracts a goal-conditioned policy from the critic,
 
     pi(s, g) = argmax_a f(s, a, g),                                  ties -> the lowest action index
 
@@ -50,8 +50,8 @@ def greedy_policy(values: np.ndarray, tie_tolerance: float = 0.0) -> np.ndarray:
     # TODO (Q4 greedy_policy): write this block, then delete the raise below.
     # Contract: int64 (S, G); the action axis is axis 1 of values; among the actions within tie_tolerance of the best
     #   one, the lowest index wins; +-inf entries allowed.
-    # Guide: step 3 of Sec. 3.1 (by Eq. 8 any table with the same argmax works). Find the best value of each (s, g),
-    #   mark the actions close enough to it, and pick the first marked one.
+    # Guide: step 3 of lecture Sec. 3.1 (by Eq. 8 any table with the same argmax works). Find the best value of each (s,
+    #   g), mark the actions close enough to it, and pick the first marked one.
     raise NotImplementedError("Q4 greedy_policy is not implemented yet: see the TODO above")
 
 
@@ -132,10 +132,10 @@ def exact_ratio_iteration(P: np.ndarray, gamma: float, **options: Any) -> tuple[
 def collect_with_extracted_policy(
     env: Any, actions: np.ndarray, n_trajectories: int, length: int, epsilon: float, seed: int
 ) -> Any:
-    """Step 4 of Sec. 3.1: collect ``n_trajectories`` trajectories of ``length`` steps with the extracted policy plus
-    exploration. In every step of a trajectory commanded goal ``g`` the action is ``actions[s, g]`` with probability
-    ``1 - epsilon`` and uniform over all ``A`` actions otherwise; each trajectory is commanded a goal uniformly at
-    random, independently.
+    """Step 4 of lecture Sec. 3.1: collect ``n_trajectories`` trajectories of ``length`` steps with the extracted policy
+    plus exploration. In every step of a trajectory commanded goal ``g`` the action is ``actions[s, g]`` with
+    probability ``1 - epsilon`` and uniform over all ``A`` actions otherwise; each trajectory is commanded a goal
+    uniformly at random, independently.
 
     Args:
         env: a gridworld (``gridworlds.make(...)``).

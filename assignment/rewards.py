@@ -30,7 +30,7 @@ def goal_set_rewards(n_states: int, goal_states: Any) -> np.ndarray:
     goal_states = state_list(goal_states, n_states, "goal_states")
     # TODO (Q6 goal_set_rewards): write this block, then delete the raise below.
     # Contract: float64 (S,) of 0s and 1s. A goal listed twice is still 1; an empty list gives all zeros.
-    # Guide: Sec. 4, a collection of good states: the reward is the indicator of the set.
+    # Guide: lecture Sec. 4, a collection of good states: the reward is the indicator of the set.
     raise NotImplementedError("Q6 goal_set_rewards is not implemented yet: see the TODO above")
 
 
@@ -44,7 +44,7 @@ def outcome_rewards(n_states: int, good_states: Any, bad_states: Any) -> np.ndar
     # TODO (Q6 outcome_rewards): write this block, then delete the raise below.
     # Contract: float64 (S,) in {-1, 0, 1}. A state both good and bad raises a ValueError naming it (before any reward
     #   is built).
-    # Guide: Sec. 4, good (+1) and bad (-1) outcomes; refuse the contradictory input before building the reward.
+    # Guide: lecture Sec. 4, good (+1) and bad (-1) outcomes; refuse the contradictory input before building the reward.
     raise NotImplementedError("Q6 outcome_rewards is not implemented yet: see the TODO above")
 
 

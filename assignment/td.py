@@ -77,7 +77,7 @@ def next_actions(
     #   target_logits[s'_i, a, g_i] equals the row's largest exactly (no tolerance: a logit larger by 1e-12 wins).
     #   "data": data_actions unchanged. A policy table: a'_i has law pi(. | s'_i) for (S, A), or pi(. | s'_i, g_i) for
     #   (S, G, A), drawn with rng independently for each i.
-    # Guide: the greedy target is what makes the fixed point the optimal policy's ratio (notes, Sec. 4); the data's
+    # Guide: the greedy target is what makes the fixed point the optimal policy's ratio (notes, Sec. 6.4); the data's
     #   action gives SARSA, the data policy's ratio; for a policy table pick the row of each transition (an (S, G, A)
     #   table is indexed by the goal too) and draw from it for all i at once.
     raise NotImplementedError("Q7 next_actions is not implemented yet: see the TODO above")

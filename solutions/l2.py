@@ -2,11 +2,11 @@ r"""Question 5: the geometry of the L2 critic.
 
 With the ``l2`` parametrisation ``f(s, a, g) = b - ||phi(s, a) - psi(g)||^2`` (lecture Eq. 11 with the bias of
 CONVENTIONS.md), the greedy action ``argmax_a f(s, a, g)`` is the action whose representation ``phi(s, a)`` lies
-*closest* to the goal's ``psi(g)``: greedy planning, but in representation space (Sec. 3.2). Because the critic
+*closest* to the goal's ``psi(g)``: greedy planning, but in representation space (lecture Sec. 3.2). Because the critic
 learns ``log R``, two states that are hard to travel between (a wall in the way) get distant representations, and
 greedy steps in representation space go around walls, where greedy steps in ``(row, col)`` walk into them.
 Interpolating between ``psi(start)`` and ``psi(goal)`` and mapping each point to its nearest state gives waypoints
-(Sec. 3.2, "Interpolation").
+(lecture Sec. 3.2, "Interpolation").
 
 Functions here accept numpy arrays or torch tensors; ``l2_logits`` returns the type of its input, the others numpy.
 """
@@ -74,10 +74,10 @@ def greedy_action_in_representation(phi_sa: Any, psi_g: Any) -> Any:
     # contract: an int (single form) or int64 (S, G) (batch form).
     # contract: Ties: the lowest action among those within TIE_TOLERANCE (1e-10) of the smallest squared distance.
     # contract: Vectorised: S = G = 1000, A = 5, d = 8 finishes within 10 s (no Python loop over (s, g) pairs).
-    # guided: Sec. 3.2, the actor: by Eq. 11 the argmax of the logit is the nearest phi. Get all squared distances
-    # guided: between every (s, a) and every goal at once and pick the closest action per (s, g). Two actions at
-    # guided: the same distance in exact arithmetic can come out of any floating-point formula a few 1e-16 apart,
-    # guided: in either order: a plain argmin would let rounding pick the action. Apply the tie rule instead.
+    # guided: lecture Sec. 3.2, the actor: by Eq. 11 the argmax of the logit is the nearest phi. Get all squared
+    # guided: distances between every (s, a) and every goal at once and pick the closest action per (s, g). Two actions
+    # guided: at the same distance in exact arithmetic can come out of any floating-point formula a few 1e-16 apart, in
+    # guided: either order: a plain argmin would let rounding pick the action. Apply the tie rule instead.
     # full: S, A, d = phi_np.shape; d2 = -l2_logits(phi_np.reshape(S * A, d), psi_np).reshape(S, A, -1);
     # full: near = d2 <= d2.min(axis=1, keepdims=True) + TIE_TOLERANCE; np.argmax(near, axis=1) (the first True);
     # full: int(...[0, 0]) for the single form.
@@ -156,7 +156,7 @@ def interpolate(psi_start: Any, psi_goal: Any, n_waypoints: int) -> np.ndarray:
     start, goal = check_segment(psi_start, psi_goal, n_waypoints)
     # BEGIN SOLUTION
     # contract: float64 (n_waypoints, d); row 0 is psi_start and the last row psi_goal exactly; evenly spaced.
-    # guided: Sec. 3.2, interpolation: one mixing weight per waypoint, from 0 to 1 in equal steps, broadcast
+    # guided: lecture Sec. 3.2, interpolation: one mixing weight per waypoint, from 0 to 1 in equal steps, broadcast
     # guided: against the two endpoints (no loop).
     # full: alpha = np.linspace(0, 1, n)[:, None]; (1 - alpha) * start + alpha * goal.
     alpha = np.linspace(0.0, 1.0, n_waypoints)[:, None]

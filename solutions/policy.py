@@ -1,6 +1,6 @@
 r"""Question 4: policy extraction and the outer loop.
 
-Step 3 of the lecture's algorithm (Sec. 3.1) extracts a goal-conditioned policy from the critic,
+Step 3 of the lecture's algorithm (lecture Sec. 3.1) extracts a goal-conditioned policy from the critic,
 
     pi(s, g) = argmax_a f(s, a, g),                                  ties -> the lowest action index
 
@@ -48,7 +48,7 @@ def greedy_policy(values: np.ndarray, tie_tolerance: float = 0.0) -> np.ndarray:
     # BEGIN SOLUTION
     # contract: int64 (S, G); the action axis is axis 1 of values; among the actions within tie_tolerance of the
     # contract: best one, the lowest index wins; +-inf entries allowed.
-    # guided: step 3 of Sec. 3.1 (by Eq. 8 any table with the same argmax works). Find the best value of each
+    # guided: step 3 of lecture Sec. 3.1 (by Eq. 8 any table with the same argmax works). Find the best value of each
     # guided: (s, g), mark the actions close enough to it, and pick the first marked one.
     # full: best = values.max(axis=1, keepdims=True); np.argmax(values >= best - tie_tolerance, axis=1) (argmax of a
     # full: boolean array returns the first True).
@@ -153,10 +153,10 @@ def exact_ratio_iteration(P: np.ndarray, gamma: float, **options: Any) -> tuple[
 def collect_with_extracted_policy(
     env: Any, actions: np.ndarray, n_trajectories: int, length: int, epsilon: float, seed: int
 ) -> Any:
-    """Step 4 of Sec. 3.1: collect ``n_trajectories`` trajectories of ``length`` steps with the extracted policy plus
-    exploration. In every step of a trajectory commanded goal ``g`` the action is ``actions[s, g]`` with probability
-    ``1 - epsilon`` and uniform over all ``A`` actions otherwise; each trajectory is commanded a goal uniformly at
-    random, independently.
+    """Step 4 of lecture Sec. 3.1: collect ``n_trajectories`` trajectories of ``length`` steps with the extracted policy
+    plus exploration. In every step of a trajectory commanded goal ``g`` the action is ``actions[s, g]`` with
+    probability ``1 - epsilon`` and uniform over all ``A`` actions otherwise; each trajectory is commanded a goal
+    uniformly at random, independently.
 
     Args:
         env: a gridworld (``gridworlds.make(...)``).

@@ -29,7 +29,7 @@ def goal_set_rewards(n_states: int, goal_states: Any) -> np.ndarray:
     # BEGIN SOLUTION
     # contract: float64 (S,) of 0s and 1s.
     # contract: A goal listed twice is still 1; an empty list gives all zeros.
-    # guided: Sec. 4, a collection of good states: the reward is the indicator of the set.
+    # guided: lecture Sec. 4, a collection of good states: the reward is the indicator of the set.
     # full: r = np.zeros(n_states); r[goal_states] = 1.0.
     r = np.zeros(n_states)
     r[goal_states] = 1.0
@@ -47,7 +47,8 @@ def outcome_rewards(n_states: int, good_states: Any, bad_states: Any) -> np.ndar
     # BEGIN SOLUTION
     # contract: float64 (S,) in {-1, 0, 1}.
     # contract: A state both good and bad raises a ValueError naming it (before any reward is built).
-    # guided: Sec. 4, good (+1) and bad (-1) outcomes; refuse the contradictory input before building the reward.
+    # guided: lecture Sec. 4, good (+1) and bad (-1) outcomes; refuse the contradictory input before building the
+    # guided: reward.
     # full: both = np.intersect1d(good, bad); raise ValueError if both.size; r = zeros; r[good] = 1; r[bad] = -1.
     both = np.intersect1d(good, bad)
     if both.size:

@@ -75,7 +75,7 @@ def next_actions(
     # contract: target_logits[s'_i, a, g_i] equals the row's largest exactly (no tolerance: a logit larger by 1e-12
     # contract: wins). "data": data_actions unchanged. A policy table: a'_i has law pi(. | s'_i) for (S, A), or
     # contract: pi(. | s'_i, g_i) for (S, G, A), drawn with rng independently for each i.
-    # guided: the greedy target is what makes the fixed point the optimal policy's ratio (notes, Sec. 4); the data's
+    # guided: the greedy target is what makes the fixed point the optimal policy's ratio (notes, Sec. 6.4); the data's
     # guided: action gives SARSA, the data policy's ratio; for a policy table pick the row of each transition (an
     # guided: (S, G, A) table is indexed by the goal too) and draw from it for all i at once.
     # full: greedy: np.argmax(table[s_next, :, g], axis=1) (argmax keeps the first maximum). data: return data.
