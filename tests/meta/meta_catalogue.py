@@ -105,7 +105,8 @@ def main() -> None:
         score, full = res["_per_question"][mutant.question]
         failing = ", ".join(t["name"].split(":")[0].split()[-1] for t in res["tests"] if t["status"] != "passed")
         print(
-            f"| `{mutant.id}`: {mutant.description} | {mutant.question.upper()} | {score:g}/{full:g} | "
+            f"| `{mutant.id}`: {mutant.description.replace('|', chr(92) + '|')} | {mutant.question.upper()} | "
+            f"{score:g}/{full:g} | "
             f"{full - score:g} | {failing} |",
             flush=True,
         )
