@@ -129,6 +129,15 @@ def load_metrics(metrics_path: Path | None) -> dict[str, Any]:
     return metrics
 
 
+def _n_states(tables: dict[str, np.ndarray]) -> int:
+    """``S``, from the dense ``P`` or, for a run on sampled goals, the sparse rows' shape ``(S * A, S)``."""
+    return int(tables["P"].shape[0]) if "P" in tables else int(tables["P_shape"][1])
+
+
+def _horizon(metrics: dict[str, Any]) -> int:
+    return int(metrics.get("config", {}).get("horizon", DEFAULT_HORIZON))
+
+
 def grid_layout(tables: dict[str, np.ndarray], metrics: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
     """The wall mask ``(H, W)`` and the cell of each state ``(S, 2)``.
 
@@ -136,7 +145,7 @@ def grid_layout(tables: dict[str, np.ndarray], metrics: dict[str, Any]) -> tuple
     ``metrics["config"]`` with ``gridworlds.make`` and checked against ``P`` (a map whose dynamics differ is refused,
     since the arrows would then be drawn on the wrong cells).
     """
-    S = tables["P"].shape[0] if "P" in tables else int(tables["P_shape"][1])
+    S = _n_states(tables)
     if "walls" in tables:
         walls = tables["walls"].astype(bool)
         # States are the free cells numbered row by row (gridworlds.GridWorldEnv), so walls alone give the cells.
@@ -231,10 +240,7 @@ def build_payload(tables: dict[str, np.ndarray], metrics: dict[str, Any]) -> dic
     if "goals" in tables:
         return _sampled_payload(tables, metrics)
     P = tables["P"].astype(np.float64)
-    S, A, _ = P.shape
-    config = metrics.get("config", {})
-    horizon = int(config.get("horizon", DEFAULT_HORIZON))
-    walls, cells = grid_layout(tables, metrics)
+    horizon = _horizon(metrics)
     learned, references = tables_to_show(tables)
     values = [np.asarray(v["table"], dtype=np.float64) for v in learned + references]
     for v, table in zip(learned + references, values, strict=True):
@@ -244,15 +250,42 @@ def build_payload(tables: dict[str, np.ndarray], metrics: dict[str, Any]) -> dic
 
     def encoded(view: dict, table: np.ndarray) -> dict[str, Any]:
         policy = _policy_view(P, table, horizon)
-        return {
-            "key": view["key"],
-            "label": view["label"],
-            "note": view["note"],
-            "table": _b64(table, np.float32),
-            "greedy": _b64(policy["greedy"], np.uint8),
-            "reach": _b64(policy["reach"], np.float32),
-        }
+        return _view(view["key"], view["label"], view["note"], table, policy["greedy"], policy["reach"])
 
+    return _page(
+        tables,
+        metrics,
+        equiv=equiv,
+        stays=stays,
+        learned=[encoded(v, t) for v, t in zip(learned, values[: len(learned)], strict=True)],
+        references=[encoded(v, t) for v, t in zip(references, values[len(learned) :], strict=True)],
+        finite=[v[np.isfinite(v)] for v in values],
+        goals=None,  # every state is a goal column
+    )
+
+
+def _view(key: str, label: str, note: str, table: np.ndarray, greedy: np.ndarray, reach: np.ndarray) -> dict:
+    """One table the page offers: ``(S, A, G)`` float32, its greedy actions and their reach ``(S, G)``, base64."""
+    return {"key": key, "label": label, "note": note, "table": _b64(table, np.float32),
+            "greedy": _b64(greedy, np.uint8), "reach": _b64(reach, np.float32)}  # fmt: skip
+
+
+def _page(
+    tables: dict[str, np.ndarray],
+    metrics: dict[str, Any],
+    *,
+    equiv: np.ndarray,
+    stays: np.ndarray,
+    learned: list[dict],
+    references: list[dict],
+    finite: list[np.ndarray],
+    goals: list[int] | None,
+) -> dict[str, Any]:
+    """The payload around the encoded views: the map, the colour range over the ``finite`` values, the actions'
+    equivalence ``(S, A)``, the held-out goals, the goal columns (``None``: every state), the metrics and config."""
+    S, A = equiv.shape
+    walls, cells = grid_layout(tables, metrics)
+    config = metrics.get("config", {})
     return {
         "n_states": S,
         "n_actions": A,
@@ -261,15 +294,15 @@ def build_payload(tables: dict[str, np.ndarray], metrics: dict[str, Any]) -> dic
         "cells": cells.tolist(),
         "action_names": list(gridworlds.ACTION_NAMES[:A]),
         "gamma": float(tables["gamma"]),
-        "horizon": horizon,
-        "colour_range": _colour_range(np.concatenate([v[np.isfinite(v)] for v in values])),
+        "horizon": _horizon(metrics),
+        "colour_range": _colour_range(np.concatenate(finite)),
         "equiv": _b64(equiv, np.uint8),
         "stays": _b64(stays, np.uint8),
-        "learned": [encoded(v, t) for v, t in zip(learned, values[: len(learned)], strict=True)],
-        "references": [encoded(v, t) for v, t in zip(references, values[len(learned) :], strict=True)],
+        "learned": learned,
+        "references": references,
         "held_out_goals": held_out_goals(tables),
         "observation": str(tables.get("observation", "onehot")),
-        "goals": None,  # every state is a goal column
+        "goals": goals,
         "metrics": _json_safe(_page_metrics(metrics)),
         "config": _json_safe(config),
     }
@@ -283,9 +316,7 @@ def _sampled_payload(tables: dict[str, np.ndarray], metrics: dict[str, Any]) -> 
     # PAGE_GOALS of them, evenly spaced in the run's list (which large_map sorts by state: spread over the map)
     shown = np.unique(np.linspace(0, sampled.size - 1, min(sampled.size, PAGE_GOALS)).round().astype(np.int64))
     goals = sampled[shown]
-    config = metrics.get("config", {})
-    horizon = int(config.get("horizon", DEFAULT_HORIZON))
-    walls, cells = grid_layout(tables, metrics)
+    horizon = _horizon(metrics)
     views = [
         ("critic", "critic", tables["logits"], "the learned logits f on the sampled goals"),
         ("data", "data policy", tables["log_ratio"], "log R = log(M / m) of the data policy on the sampled goals"),
@@ -296,34 +327,23 @@ def _sampled_payload(tables: dict[str, np.ndarray], metrics: dict[str, Any]) -> 
         finite.append(table[np.isfinite(table)])
         greedy = exact.greedy_actions(table)
         reach = exact.sparse_reach_probability(P_rows, greedy, horizon, goals)
-        encoded.append({"key": key, "label": label, "note": note, "table": _b64(table, np.float32),
-                        "greedy": _b64(greedy, np.uint8), "reach": _b64(reach, np.float32)})  # fmt: skip
+        encoded.append(_view(key, label, note, table, greedy, reach))
     equiv, stays = sparse_equivalent_actions(P_rows, S, A)
-    return {
-        "n_states": S,
-        "n_actions": A,
-        "height": int(walls.shape[0]),
-        "width": int(walls.shape[1]),
-        "cells": cells.tolist(),
-        "action_names": list(gridworlds.ACTION_NAMES[:A]),
-        "gamma": float(tables["gamma"]),
-        "horizon": horizon,
-        "colour_range": _colour_range(np.concatenate(finite)),
-        "equiv": _b64(equiv, np.uint8),
-        "stays": _b64(stays, np.uint8),
-        "learned": encoded[:1],
-        "references": encoded[1:],
-        "held_out_goals": [],
-        "observation": str(tables.get("observation", "onehot")),
-        "goals": goals.tolist(),
-        "metrics": _json_safe(_page_metrics(metrics)),
-        "config": _json_safe(config),
-    }
+    return _page(
+        tables,
+        metrics,
+        equiv=equiv,
+        stays=stays,
+        learned=encoded[:1],
+        references=encoded[1:],
+        finite=finite,
+        goals=goals.tolist(),
+    )
 
 
 def held_out_goals(tables: dict[str, np.ndarray]) -> list[int]:
     """The held-out goal states of a run (``tables["held_out_goals"]``; none when absent), checked."""
-    S = tables["P"].shape[0]
+    S = _n_states(tables)
     goals = np.asarray(tables.get("held_out_goals", np.zeros(0, dtype=np.int64))).reshape(-1)
     if goals.size and (not np.issubdtype(goals.dtype, np.integer) or goals.min() < 0 or goals.max() >= S):
         raise ValueError(f"held_out_goals must be states in [0, {S}), got {goals.tolist()}")
