@@ -71,6 +71,8 @@ def test_the_student_copy_of_each_question_file_stands_alone(q):
     used = {n.id for n in ast.walk(student_tree) if isinstance(n, ast.Name)}
     assert not used & only_hidden, f"{path.name}: outside its hidden block it uses {sorted(used & only_hidden)}"
     assert "mark.hidden" not in student and "UNDERSTANDING_CASES" not in student
+    imported = _defined([n for n in student_tree.body if isinstance(n, (ast.Import, ast.ImportFrom))]) - {"annotations"}
+    assert imported <= used, f"{path.name}: the student's copy imports {sorted(imported - used)} without using it"
     # and the cut file imports (its module-level code runs) on its own
     copy = Path(pytest.importorskip("tempfile").mkdtemp()) / path.name
     copy.write_text(student)

@@ -10,8 +10,6 @@ are graded by the hidden tests).
 
 from __future__ import annotations
 
-import itertools
-
 import numpy as np
 import problems
 import pytest
@@ -325,6 +323,8 @@ def test_q2_sampled_negatives_optimum_properties(student):
 # negatives sampled from the batch (the understanding part: notes 02 section 2.4 derives the plain mean over B^2
 # logits and the optimum for fixed class weights with negatives from the marginal, not negatives drawn from the batch
 # itself).
+
+import itertools  # noqa: E402 (the hidden tests' import: the student's copy, cut above, has no use for it)
 
 
 def _random_problem(S: int, A: int, gamma: float, seed: int):

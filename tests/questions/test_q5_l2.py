@@ -10,7 +10,6 @@ evaluated on what the student returns and ``np.linalg.matrix_rank`` for the dime
 from __future__ import annotations
 
 import numpy as np
-import problems
 import pytest
 
 from crl_autograder import feedback as fb
@@ -379,8 +378,10 @@ def test_q5_l2_embedding(student):
 # ==================== BEGIN HIDDEN TESTS ====================
 # Q5 hidden tests: ties in representation space, the lift in high dimension, and exact L2 representations of
 # tables of every kind (wide and tall, a wide singular spectrum, large entries, an exact log-ratio table, 1 x 1).
-#: The understanding part is a construction: it is graded by its law on the tables below, not by a reference value.
 
+import problems  # noqa: E402 (the hidden tests' import: the student's copy, cut above, has no use for it)
+
+#: The understanding part is a construction: it is graded by its law on the tables below, not by a reference value.
 UNDERSTANDING_CASES: dict[str, list[tuple]] = {"l2_embedding": []}
 
 
