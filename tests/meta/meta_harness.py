@@ -178,8 +178,9 @@ class Grading:
 
     def args(self, json_path: str) -> list[str]:
         # A grading of some questions collects only their test files (and selects them with -k as well), as
-        # crl-grade --questions does: collecting every file made a one-question session three times as long (a Q2
-        # session took 4.7 s against 1.5 s, 18 Dec 2026), which over the run's ~180 such gradings was most of its CPU.
+        # crl-grade --questions does: collecting every file imports torch and rewrites eight test modules. A fresh
+        # Q2 session took 4.7 s against 1.5 s; in the warm driver the one-question gradings became 3-19% shorter
+        # (18 Dec 2026).
         files = [f for q in self.questions for f in question_files(q)] if self.questions else ["tests/questions"]
         args = [*files, f"--impl={submission_path(self.impl)}", f"--gradescope-json={json_path}"]
         args += ["-q", "-p", "no:cacheprovider", "-p", "no:randomly"]
