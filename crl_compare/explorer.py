@@ -178,27 +178,21 @@ def _policy_view(P: np.ndarray, values: np.ndarray, horizon: int) -> dict[str, n
     return {"greedy": greedy, "reach": exact.reach_probability(P, greedy, horizon)}
 
 
-def equivalent_actions(P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``equiv[s, a]``: the lowest action with the same transition row as ``a``; ``stays[s, a]``: ``a`` cannot move.
+def equivalent_actions(P: Any) -> tuple[np.ndarray, np.ndarray]:
+    """``equiv[s, a]``: the lowest action whose transition row equals ``a``'s (within 1e-12); ``stays[s, a]``: ``a``
+    cannot move (``P[s, a, s] = 1`` within 1e-12). Both ``(S, A)``.
 
-    Two actions with identical ``P[s, a]`` (e.g. up into a wall and stay) have identical exact ratios, so a greedy
-    tie between them is no disagreement; the page draws a non-moving action as a dot, not as an arrow into a wall.
+    ``P`` is the dense ``(S, A, S)`` table or the ``(S * A, S)`` sparse rows of a large map
+    (``gridworlds.exact.check_sparse_transitions`` takes either). Two actions with identical ``P[s, a]`` (e.g. up into
+    a wall and stay) have identical exact ratios, so a greedy tie between them is no disagreement; the page draws a
+    non-moving action as a dot, not as an arrow into a wall.
     """
-    S = P.shape[0]
-    same = np.all(np.isclose(P[:, :, None, :], P[:, None, :, :], rtol=0.0, atol=1e-12), axis=-1)  # (S, A, A)
-    equiv = np.argmax(same, axis=2)
-    stays = np.isclose(P[np.arange(S), :, np.arange(S)], 1.0)  # (S, A): P[s, a, s] == 1
-    return equiv, stays
-
-
-def sparse_equivalent_actions(P_rows: scipy.sparse.csr_array, S: int, A: int) -> tuple[np.ndarray, np.ndarray]:
-    """``equivalent_actions`` from the ``(S * A, S)`` sparse rows: ``equiv[s, a]`` the lowest action whose row equals
-    row ``a``'s (within 1e-12), ``stays[s, a]`` whether ``P[s, a, s] = 1``."""
+    P_rows, S, A = exact.check_sparse_transitions(P)
+    rows = [P_rows[np.arange(S) * A + a] for a in range(A)]  # (S, S) each: action a's row of every state
     equiv = np.tile(np.arange(A), (S, 1))
-    for a in range(A):  # A^2 sparse row differences, each over all states at once
+    for a in range(A):  # A^2 / 2 sparse row differences, each over all states at once
         for b in range(a):
-            diff = abs(P_rows[np.arange(S) * A + a] - P_rows[np.arange(S) * A + b])
-            same = np.asarray(diff.max(axis=1).todense()).ravel() <= 1e-12
+            same = np.asarray(abs(rows[a] - rows[b]).max(axis=1).todense()).ravel() <= 1e-12
             equiv[:, a] = np.where(same & (equiv[:, a] == a), b, equiv[:, a])
     stays = np.abs(P_rows[np.arange(S * A), np.repeat(np.arange(S), A)] - 1.0).reshape(S, A) <= 1e-12
     return equiv, stays
@@ -328,7 +322,7 @@ def _sampled_payload(tables: dict[str, np.ndarray], metrics: dict[str, Any]) -> 
         greedy = exact.greedy_actions(table)
         reach = exact.sparse_reach_probability(P_rows, greedy, horizon, goals)
         encoded.append(_view(key, label, note, table, greedy, reach))
-    equiv, stays = sparse_equivalent_actions(P_rows, S, A)
+    equiv, stays = equivalent_actions(P_rows)
     return _page(
         tables,
         metrics,

@@ -180,11 +180,16 @@ def test_map_comes_from_the_walls_key_when_saved(tmp_path, mc_run):
 
 def test_sampled_goal_pages_use_the_sparse_rows_and_show_at_most_page_goals(tmp_path):
     env = gridworlds.make("maze", slip=0.1)
-    equiv, stays = explorer.sparse_equivalent_actions(env.P_sparse.tocsr(), env.n_states, env.n_actions)
-    want_equiv, want_stays = explorer.equivalent_actions(env.P)  # from the dense table
-    np.testing.assert_array_equal(equiv, want_equiv)
-    np.testing.assert_array_equal(stays, want_stays)
-    assert stays.any() and (equiv != np.arange(env.n_actions)).any()  # walls make both cases occur
+    P, S, A = env.P, env.n_states, env.n_actions
+    # the definition, pair by pair: the lowest action with the same row; a row that stays put
+    want_equiv = np.array([[min(b for b in range(A) if np.abs(P[s, a] - P[s, b]).max() <= 1e-12) for a in range(A)]
+                           for s in range(S)])  # fmt: skip
+    want_stays = np.array([[abs(P[s, a, s] - 1.0) <= 1e-12 for a in range(A)] for s in range(S)])
+    for given in (P, env.P_sparse):  # the dense table and the sparse rows of a large map
+        equiv, stays = explorer.equivalent_actions(given)
+        np.testing.assert_array_equal(equiv, want_equiv)
+        np.testing.assert_array_equal(stays, want_stays)
+    assert want_stays.any() and (want_equiv != np.arange(A)).any()  # walls make both cases occur
     goals = tuple(range(3, 3 + explorer.PAGE_GOALS + 5))
     write_sampled_run(tmp_path, goals)
     payload = explorer.build_payload(explorer.load_tables(tmp_path / "tables.npz"), {})
