@@ -266,29 +266,34 @@ def test_q5_nearest_states_ties(student):
     fb.equal(got, np.array([1]), checked=shown, name="states", labels=("point",), hint=TIE_HINT)
 
 
+def check_lift(student, phi: np.ndarray, psi: np.ndarray, bias: float, shown: str, checked: str, hint: str):
+    """``l2_as_inner_product(phi, psi, bias)`` returns a pair ``(B, d + 2)``, ``(B', d + 2)`` whose inner products are
+    ``bias - ||phi_i - psi_j||^2`` for every pair (by definition); returns ``phi_plus``."""
+    out = student.call("l2_as_inner_product", phi, psi, bias, shown=shown)
+    if not isinstance(out, (tuple, list)) or len(out) != 2:
+        raise fb.fail(shown, expected="a pair (phi_plus, psi_plus)", got=fb.type_name(out))
+    width = phi.shape[1] + 2
+    phi_plus = fb.array(out[0], checked=shown, name="phi_plus", shape=(len(phi), width))
+    psi_plus = fb.array(out[1], checked=shown, name="psi_plus", shape=(len(psi), width))
+    brute = bias - ((phi[:, None, :] - psi[None, :, :]) ** 2).sum(-1)  # every pair, by definition
+    fb.close(
+        phi_plus @ psi_plus.T, brute, checked=checked, name="inner products", labels=("i", "j"), atol=1e-9,
+        rtol=1e-9, hint=hint,
+    )  # fmt: skip
+    return phi_plus
+
+
 @pytest.mark.points(1)
 def test_q5_l2_as_inner_product(student):
     """l2_as_inner_product(phi, psi, b): phi_plus @ psi_plus.T equals b - ||phi_i - psi_j||^2, each side on its own."""
     phi, psi = _reps(101, B=5, Bp=4, d=3)
     bias = 0.3
     shown = "l2_as_inner_product(phi (5, 3), psi (4, 3), bias=0.3) with phi, psi ~ N(0, 1) (seed 101)"
-    out = student.call("l2_as_inner_product", phi, psi, bias, shown=shown)
-    if not isinstance(out, (tuple, list)) or len(out) != 2:
-        raise fb.fail(shown, expected="a pair (phi_plus, psi_plus)", got=fb.type_name(out))
-    phi_plus = fb.array(out[0], checked=shown, name="phi_plus", shape=(5, 5))
-    psi_plus = fb.array(out[1], checked=shown, name="psi_plus", shape=(4, 5))
-    brute = bias - ((phi[:, None, :] - psi[None, :, :]) ** 2).sum(-1)  # every pair, by definition
-    fb.close(
-        phi_plus @ psi_plus.T,
-        brute,
-        checked=shown + ": phi_plus @ psi_plus.T",
-        name="inner products",
-        labels=("i", "j"),
-        atol=1e-9,
-        rtol=1e-9,
-        hint="b - |phi|^2 + 2 phi.psi - |psi|^2: put the phi-only terms in one coordinate (paired with 1 on the psi "
-        "side) and the psi-only term in another (paired with 1 on the phi side)",
+    hint = (
+        "b - |phi|^2 + 2 phi.psi - |psi|^2: put the phi-only terms in one coordinate (paired with 1 on the psi "
+        "side) and the psi-only term in another (paired with 1 on the phi side)"
     )
+    phi_plus = check_lift(student, phi, psi, bias, shown, shown + ": phi_plus @ psi_plus.T", hint)
     part = student.call("l2_as_inner_product", phi[:2], psi[:1], bias, shown=shown.replace("(5, 3)", "(2, 3)"))
     if not (isinstance(part, (tuple, list)) and np.allclose(np.asarray(part[0]), phi_plus[:2], atol=1e-12)):
         raise fb.fail(
@@ -416,22 +421,7 @@ def test_q5_l2_as_inner_product_negative_bias_high_dimension(student):
     rng = np.random.default_rng(102)
     phi, psi, bias = rng.normal(size=(7, 16)), rng.normal(size=(3, 16)), -2.0
     shown = "l2_as_inner_product(phi (7, 16), psi (3, 16), bias=-2.0) (seed 102)"
-    out = student.call("l2_as_inner_product", phi, psi, bias, shown=shown)
-    if not isinstance(out, (tuple, list)) or len(out) != 2:
-        raise fb.fail(shown, expected="a pair (phi_plus, psi_plus)", got=fb.type_name(out))
-    phi_plus = fb.array(out[0], checked=shown, name="phi_plus", shape=(7, 18))
-    psi_plus = fb.array(out[1], checked=shown, name="psi_plus", shape=(3, 18))
-    brute = bias - ((phi[:, None, :] - psi[None, :, :]) ** 2).sum(-1)
-    fb.close(
-        phi_plus @ psi_plus.T,
-        brute,
-        checked=shown,
-        name="inner products",
-        labels=("i", "j"),
-        atol=1e-9,
-        rtol=1e-9,
-        hint="the bias belongs to the phi-only coordinate, whatever its sign",
-    )
+    check_lift(student, phi, psi, bias, shown, shown, "the bias belongs to the phi-only coordinate, whatever its sign")
 
 
 @pytest.mark.points(1)
