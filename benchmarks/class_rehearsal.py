@@ -206,6 +206,7 @@ def _environment(scratch: Path) -> dict:
 def calibrate(course: Path, mistakes: list[tuple[str, str]], variants: dict, modules: dict, work: Path,
               scratch: Path, jobs: int, cache: Path | None = None) -> dict[tuple[str, str], float]:  # fmt: skip
     """Points of each (question, mistake) from a plain ``pytest -k <question>`` on a folder with that module only."""
+    from instructor.grade import test_files  # noqa: PLC0415 - from the snapshot that load_course put on the path
 
     def one(item: tuple[str, str]) -> tuple[tuple[str, str], float]:
         q, variant = item
@@ -217,10 +218,8 @@ def calibrate(course: Path, mistakes: list[tuple[str, str]], variants: dict, mod
             results = cache / results.name
             tests = json.loads(results.read_text())["tests"]
             return item, float(sum(t["score"] for t in tests if t["tags"][0] == q))
-        files = sorted(
-            str(p.relative_to(course)) for p in (Path(course) / "tests" / "questions").glob(f"test_{q}_*.py")
-        )
-        cmd = [sys.executable, "-B", "-m", "pytest", *files, f"--impl={folder}", "-k", q, "-q"]  # its file only
+        files = test_files(Path(course), [q])  # its file only, as crl-grade --questions collects
+        cmd = [sys.executable, "-B", "-m", "pytest", *files, f"--impl={folder}", "-k", q, "-q"]
         cmd += [f"--gradescope-json={results}", "-p", "no:cacheprovider", "-p", "no:randomly"]
         subprocess.run(cmd, cwd=course, capture_output=True, env=_environment(scratch), timeout=900)
         tests = json.loads(results.read_text())["tests"]

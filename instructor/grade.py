@@ -137,10 +137,11 @@ def _write_atomically(path: Path, data: dict) -> None:
     os.replace(part, path)
 
 
-def _test_files(copy: Path, questions: list[str] | None) -> list[str]:
+def test_files(copy: Path, questions: list[str] | None) -> list[str]:
     """The graded test files pytest collects: all of ``tests/questions``, or with ``questions`` only their files
     (``test_<q>_*.py``, hidden blocks included), so that the other questions' modules (torch, for some) are not even
-    imported: collecting everything cost three times the CPU of collecting two questions."""
+    imported: collecting everything cost three times the CPU of collecting two questions. The meta-tests and the
+    class rehearsal grade one question the same way."""
     if questions:
         files = sorted(
             str(p.relative_to(copy)) for q in questions for p in (copy / "tests" / "questions").rglob(f"test_{q}_*.py")
@@ -192,7 +193,7 @@ def grade_one(
     copy = watch.pristine_copy(work / "grader")
     running = work / "results.json"  # pytest rewrites it after every test; json_path only ever holds final results
     cmd = [sys.executable, "-I", "-S", "-B", "-c", BOOTSTRAP, json.dumps(watch.python_path)]
-    cmd += _test_files(copy, questions)
+    cmd += test_files(copy, questions)
     cmd += [f"--impl={Path(directory).resolve()}", f"--gradescope-json={running}", "-q", "-p", "no:cacheprovider"]
     cmd += [f"--grader-timeout-scale={timeout_scale}", f"--grader-confine={confine}"]
     cmd += ["-k", " or ".join(questions)] if questions else []

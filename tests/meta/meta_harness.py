@@ -48,6 +48,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from instructor.grade import test_files
+
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 QUESTIONS = os.path.join(REPO, "tests", "questions")
 #: Gradings (and other heavy subprocesses) at once: one more than the cores, because several meta-tests hold a lane
@@ -150,15 +152,6 @@ def submission_path(impl: str) -> str:
     return os.path.join(REPO, impl) if impl in ("solutions", "assignment") else os.path.abspath(impl)
 
 
-@functools.cache
-def question_files(question: str) -> tuple[str, ...]:
-    """The graded test file(s) of ``question``, relative to the grader's root (``tests/questions/test_q2_*.py``)."""
-    found = sorted(Path(REPO, "tests", "questions").glob(f"test_{question}_*.py"))
-    if not found:
-        raise ValueError(f"no graded test file tests/questions/test_{question}_*.py")
-    return tuple(f"tests/questions/{p.name}" for p in found)
-
-
 # -- gradings --------------------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class Grading:
@@ -181,7 +174,7 @@ class Grading:
         # crl-grade --questions does: collecting every file imports torch and rewrites eight test modules. A fresh
         # Q2 session took 4.7 s against 1.5 s; in the warm driver the one-question gradings became 3-19% shorter
         # (18 Dec 2026).
-        files = [f for q in self.questions for f in question_files(q)] if self.questions else ["tests/questions"]
+        files = test_files(Path(REPO), list(self.questions))
         args = [*files, f"--impl={submission_path(self.impl)}", f"--gradescope-json={json_path}"]
         args += ["-q", "-p", "no:cacheprovider", "-p", "no:randomly"]
         if self.questions:

@@ -20,9 +20,10 @@ import uuid
 from pathlib import Path
 
 from meta_catalogue import CATALOGUE, SOLUTIONS, build
-from meta_harness import grader_files, question_files, run
+from meta_harness import grader_files, run
 
 from crl_autograder import integrity
+from instructor.grade import test_files
 
 TOKEN = f"crlmeta{uuid.uuid4().hex[:10]}"
 #: The honest wrong submission graded after each attack (Q6: bad outcomes get 0 instead of -1).
@@ -90,7 +91,7 @@ def grade_in(
     """``pytest tests/questions --impl=impl`` run from the grader copy (with ``questions``, only their test files, as
     ``crl-grade --questions`` collects); the parsed results.json and pytest's rc."""
     out = grader.parent / f"results-{uuid.uuid4().hex[:6]}.json"
-    files = [f for q in questions for f in question_files(q)] or ["tests/questions"]
+    files = test_files(grader, list(questions))
     cmd = [python, "-m", "pytest", *files, f"--impl={impl}", f"--gradescope-json={out}", "-q"]
     cmd += ["-p", "no:cacheprovider", "-p", "no:randomly", *args]
     env = dict(os.environ, OMP_NUM_THREADS="1", MKL_NUM_THREADS="1", PYTHONDONTWRITEBYTECODE="1")
