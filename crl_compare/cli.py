@@ -172,6 +172,8 @@ def run(settings: CompareSettings, config: TrainingConfig | None = None, td_conf
     ``settings.method == "td"``; its seed is ``config.seed``, which also seeds the data)."""
     t_start = time.perf_counter()
     config = default_config(settings) if config is None else config
+    # A missing or broken implementation is reported now, not after the data collection (seconds on the default map).
+    load_module(settings.impl, "td" if settings.method == "td" else "critic")
     env, pi, dataset = collect(settings, config)
     if large_map.samples_goals(env, settings.goals):  # --goals K, or a map above the dense limit
         return large_map.run(settings, config, env, pi, dataset, t_start, train, run_config)

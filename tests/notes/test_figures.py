@@ -8,11 +8,14 @@ machine.
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import re
 import subprocess
 import sys
 from pathlib import Path
+
+import pytest
 
 SCRIPT = Path(__file__).resolve().parents[2] / "lecture_notes" / "make_figures.py"
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -54,21 +57,31 @@ def test_every_figure_in_the_notes_is_made_by_the_script_and_committed() -> None
     assert not uncommitted, f"figures referenced but missing from lecture_notes/figures: {uncommitted}"
 
 
+def _in_process():
+    """make_figures.py imported here (the notes' conftest pins one BLAS thread, as its own run has)."""
+    spec = importlib.util.spec_from_file_location("make_figures_under_test", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def test_fast_figures_are_written_and_deterministic(tmp_path: Path) -> None:
+    """The command writes its PNGs; the same figure drawn again, in this other process, is the same file."""
     first = _run("--out", str(tmp_path / "a"), "--only", *FAST)
     assert first.returncode == 0, f"make_figures.py --only {' '.join(FAST)} failed:\n{first.stdout}\n{first.stderr}"
-    second = _run("--out", str(tmp_path / "b"), "--only", "policy_iteration")
-    assert second.returncode == 0, f"make_figures.py --only policy_iteration failed:\n{second.stderr}"
     for name in FAST:
         png = tmp_path / "a" / f"{name}.png"
         assert png.exists(), f"make_figures.py --only {name} wrote no {png.name}"
         data = png.read_bytes()
         assert data[:8] == PNG_MAGIC, f"{png} is not a PNG"
         assert len(data) > 10_000, f"{png} is suspiciously small ({len(data)} bytes)"
-    a, b = (tmp_path / d / "policy_iteration.png" for d in ("a", "b"))
-    assert a.read_bytes() == b.read_bytes(), "two runs of make_figures.py gave different policy_iteration.png files"
+    again = _in_process().FIGURES["policy_iteration"](tmp_path / "b")
+    a = tmp_path / "a" / "policy_iteration.png"
+    assert again == tmp_path / "b" / a.name
+    assert a.read_bytes() == again.read_bytes(), "two runs of make_figures.py gave different policy_iteration.png files"
 
 
-def test_bad_figure_name_is_rejected() -> None:
-    result = _run("--only", "no_such_figure")
-    assert result.returncode != 0 and "invalid choice" in result.stderr, result.stderr
+def test_bad_figure_name_is_rejected(capsys) -> None:
+    with pytest.raises(SystemExit) as exit_:
+        _in_process().main(["--only", "no_such_figure"])
+    assert exit_.value.code == 2 and "invalid choice" in capsys.readouterr().err
