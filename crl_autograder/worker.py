@@ -25,6 +25,7 @@ value itself. This file only has to keep the student's output apart from the pro
 from __future__ import annotations
 
 import contextlib
+import gc
 import json
 import os
 import resource
@@ -522,6 +523,9 @@ def _fork_server(control_fd: int) -> None:
             if isinstance(request.get("upcoming"), list) and request["upcoming"]:
                 upcoming = (request["submission_dir"], [str(m) for m in request["upcoming"]])
             sys.stdout.flush(), sys.stderr.flush()
+            # The preloaded libraries' objects are left out of the keeper's and worker's garbage collections: a
+            # collection would otherwise walk the whole torch heap and copy its pages on write.
+            gc.freeze()
             pid = os.fork()
             if pid == 0:  # the keeper: nothing of the server's may stay reachable from here
                 try:

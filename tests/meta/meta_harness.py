@@ -189,7 +189,7 @@ class Grading:
 
 
 DRIVER = r"""
-import json, os, sys, time
+import gc, json, os, sys, time
 sys.path.insert(0, os.getcwd())
 plan = json.load(open(sys.argv[1]))
 import ctypes, fcntl, signal
@@ -281,6 +281,9 @@ while pending or running:
             client = shared.new_client()
         except OSError as err:
             print("the shared fork server failed:", repr(err), flush=True)
+    # Everything the driver holds is left out of the child's garbage collections: pytest's gc.collect() at the end of
+    # each session otherwise walks (and copies on write) the whole warm heap, 0.3 CPU-s a grading (measured 18 Dec).
+    gc.freeze()
     pid = os.fork()
     if pid == 0:  # the child: one complete pytest session for one submission, then exit
         code = 1
