@@ -58,7 +58,7 @@ def _tests(tree: ast.Module) -> set[str]:
 
 
 @pytest.mark.parametrize("q", QUESTIONS, ids=lambda q: q.id)
-def test_the_student_copy_of_each_question_file_stands_alone(q):
+def test_the_student_copy_of_each_question_file_stands_alone(q, tmp_path):
     (path,) = sorted((ROOT / "tests" / "questions").glob(f"test_{q.id}_*.py"))
     full = path.read_text()
     assert len(hidden_blocks.spans(full, path.name)) == 1, f"{path.name}: one hidden block per question file"
@@ -74,7 +74,7 @@ def test_the_student_copy_of_each_question_file_stands_alone(q):
     imported = _defined([n for n in student_tree.body if isinstance(n, (ast.Import, ast.ImportFrom))]) - {"annotations"}
     assert imported <= used, f"{path.name}: the student's copy imports {sorted(imported - used)} without using it"
     # and the cut file imports (its module-level code runs) on its own
-    copy = Path(pytest.importorskip("tempfile").mkdtemp()) / path.name
+    copy = tmp_path / path.name  # pytest removes it with its other temporary folders (mkdtemp left one per run)
     copy.write_text(student)
     sys.path.insert(0, str(ROOT / "tests"))
     try:
