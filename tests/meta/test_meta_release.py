@@ -10,6 +10,7 @@ import re
 import shutil
 import subprocess
 import sys
+import sysconfig
 import zipfile
 from concurrent.futures import Future
 from pathlib import Path
@@ -167,14 +168,19 @@ def test_meta_release_stands_alone(release):
         assert "Guide:" in text and "Hint:" not in text, name  # the guided level
 
 
-def _readme_runs(release: Path, tmp_path: Path) -> dict:
-    """The README's commands, in a copy of the release (as a student's clone of the template): setup, pytest on the
-    stubs, then on the reference dropped into assignment/, and crl-compare --help."""
-    clone = tmp_path
+def _readme_runs(release: Path, clone: Path) -> dict:
+    """The README's commands, in a copy of the release (as a student's clone of the template) at ``clone``: setup,
+    pytest on the stubs, then on the reference dropped into assignment/, and crl-compare --help."""
     shutil.copytree(release / "student", clone)
     setup = _code_blocks((clone / "README.md").read_text())[0].strip()
-    # --system-site-packages reuses the installed torch instead of downloading it again; the rest is verbatim
-    setup = setup.replace("python3 -m venv .venv", f"{sys.executable} -m venv --system-site-packages .venv")
+    # The new venv sees this interpreter's installed libraries (torch, numpy, ...) as a student's machine with them
+    # installed would, through a .pth file, instead of unpacking them again (48 CPU seconds, timed on 18 Dec 2026);
+    # the rest is verbatim. pytest is left out so that the install puts the student's own `pytest` into .venv/bin.
+    site = f".venv/lib/python{sys.version_info.major}.{sys.version_info.minor}/site-packages"
+    links = _preinstalled_libraries(clone.parent / f"{clone.name}-preinstalled")
+    setup = setup.replace(
+        "python3 -m venv .venv", f"{sys.executable} -m venv .venv && echo {links} > {site}/_preinstalled.pth"
+    )
 
     # Later commands run as in the student's next shell: the venv activated, nothing installed again (repeating the
     # setup before each of the three cost 6.5 CPU seconds each, the first install 25, timed on 18 Dec 2026).
@@ -190,7 +196,12 @@ def _readme_runs(release: Path, tmp_path: Path) -> dict:
             timeout=900,
         )
 
-    runs = {"installed": sh(setup), "stubs_json": tmp_path / "stubs.json", "solved_json": tmp_path / "solved.json"}
+    runs = {
+        "installed": sh(setup),
+        "clone": clone,
+        "stubs_json": clone / "stubs.json",
+        "solved_json": clone / "solved.json",
+    }
     if runs["installed"].returncode != 0:
         return runs
     runs["stubs"] = sh(f"pytest -q -p no:cacheprovider tests/questions --gradescope-json={runs['stubs_json']}")
@@ -199,7 +210,23 @@ def _readme_runs(release: Path, tmp_path: Path) -> dict:
             shutil.copyfile(path, clone / "assignment" / path.name)
     runs["solved"] = sh(f"pytest -q -p no:cacheprovider tests/questions --gradescope-json={runs['solved_json']}")
     runs["compare"] = sh("crl-compare --help")
+    runs["which"] = sh("command -v pytest crl-compare")
     return runs
+
+
+#: What the student's install must put into its own venv (pytest's command, pip, the release itself), by name prefix.
+_NOT_PREINSTALLED = ("pytest", "_pytest", "py.py", "pip", "setuptools", "pkg_resources", "_distutils_hack",
+                     "distutils-precedence", "__editable__", "contrastive_rl_assignment", "__pycache__")  # fmt: skip
+
+
+def _preinstalled_libraries(folder: Path) -> Path:
+    """A folder of links to this interpreter's installed distributions, less ``_NOT_PREINSTALLED`` and .pth files."""
+    folder.mkdir()
+    installed = Path(sysconfig.get_paths()["purelib"])
+    for entry in installed.iterdir():
+        if not entry.name.lower().startswith(_NOT_PREINSTALLED) and entry.suffix != ".pth":
+            (folder / entry.name).symlink_to(entry)
+    return folder
 
 
 def test_meta_release_installs_in_a_fresh_venv_and_runs_its_readme(started):
@@ -216,6 +243,8 @@ def test_meta_release_installs_in_a_fresh_venv_and_runs_its_readme(started):
     assert solved.returncode == 0, solved.stdout[-3000:]
     compare = runs["compare"]
     assert compare.returncode == 0 and "--impl" in compare.stdout, compare.stdout[-2000:] + compare.stderr[-2000:]
+    commands = runs["which"].stdout.split()  # the README's commands are the ones its install put into the venv
+    assert len(commands) == 2 and all(c.startswith(f"{runs['clone']}/.venv/bin/") for c in commands), commands
 
 
 HINT_LEVELS = ("contract", "guided", "full")
