@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy import stats
 
 import gridworlds
 from gridworlds import exact
@@ -55,6 +54,8 @@ def test_reach_probability_is_monotone_in_horizon_and_bad_horizon_errors():
 
 
 def test_weighted_correlations_match_scipy_with_integer_weights():
+    from scipy import stats  # here, not at the top: each xdist worker would import it while collecting
+
     rng = np.random.default_rng(0)
     x = rng.normal(size=60)
     y = x + rng.normal(size=60)
@@ -69,6 +70,8 @@ def test_weighted_correlations_match_scipy_with_integer_weights():
 
 
 def test_unweighted_pearson_is_scipy_and_differs_from_the_weighted_one():
+    from scipy import stats  # here, not at the top: each xdist worker would import it while collecting
+
     rng = np.random.default_rng(1)
     x = rng.normal(size=(4, 5))
     y = x + rng.normal(size=(4, 5))
