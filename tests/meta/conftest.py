@@ -5,7 +5,28 @@ subprocesses overlap with the gradings."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
+
+
+def pytest_ignore_collect(collection_path: Path, config: pytest.Config) -> bool | None:
+    """The default run's ``-m 'not meta'`` (pyproject's addopts) deselects every test here, so it does not import
+    these modules (the catalogue of mutants, the harness) at all; any other ``-m`` collects them."""
+    if config.option.markexpr == "not meta" and collection_path.parent == HERE:
+        return True
+    return None
+
+
+HERE = Path(__file__).resolve().parent
+
+
+def pytest_report_collectionfinish(config: pytest.Config) -> str | None:
+    """Says why ``pytest tests/meta`` (without ``-m meta``) runs nothing."""
+    named = [Path(arg.split("::", 1)[0]).resolve() for arg in config.args]
+    if config.option.markexpr == "not meta" and any(p == HERE or HERE in p.parents for p in named):
+        return "tests/meta/ holds the meta-tests, which the default -m 'not meta' leaves out: run pytest -m meta"
+    return None
 
 
 def _planner(item: pytest.Item):
