@@ -9,6 +9,8 @@ from pathlib import Path
 
 import pytest
 
+HERE = Path(__file__).resolve().parent
+
 
 def pytest_ignore_collect(collection_path: Path, config: pytest.Config) -> bool | None:
     """The default run's ``-m 'not meta'`` (pyproject's addopts) deselects every test here, so it does not import
@@ -16,9 +18,6 @@ def pytest_ignore_collect(collection_path: Path, config: pytest.Config) -> bool 
     if config.option.markexpr == "not meta" and collection_path.parent == HERE:
         return True
     return None
-
-
-HERE = Path(__file__).resolve().parent
 
 
 def pytest_report_collectionfinish(config: pytest.Config) -> str | None:

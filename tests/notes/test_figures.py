@@ -8,6 +8,7 @@ machine.
 
 from __future__ import annotations
 
+import functools
 import importlib.util
 import os
 import re
@@ -57,11 +58,16 @@ def test_every_figure_in_the_notes_is_made_by_the_script_and_committed() -> None
     assert not uncommitted, f"figures referenced but missing from lecture_notes/figures: {uncommitted}"
 
 
+@functools.cache
 def _in_process():
-    """make_figures.py imported here (the notes' conftest pins one BLAS thread, as its own run has)."""
+    """make_figures.py imported here (the notes' conftest pins one BLAS thread, as its own run has); the thread
+    variables its import sets by default are taken back, so that later tests' subprocesses do not inherit them."""
+    before = set(os.environ)
     spec = importlib.util.spec_from_file_location("make_figures_under_test", SCRIPT)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
+    for name in set(os.environ) - before:
+        del os.environ[name]
     return module
 
 
