@@ -69,14 +69,21 @@ def reach(P: np.ndarray, actions: np.ndarray, g: int) -> np.ndarray:
     return h
 
 
+def _uniform_policy_ratio(env, rng: np.random.Generator) -> tuple[np.ndarray, ...]:
+    """``(pi, M, p_sa, log_R)`` of the uniform policy on ``env``: its exact occupancy, a Dirichlet(5) pair
+    distribution drawn from ``rng`` and the exact log ratio against that distribution's marginal."""
+    S, A = env.n_states, env.n_actions
+    pi = np.full((S, A), 1.0 / A)
+    M = exact.discounted_occupancy(env.P, pi, GAMMA)
+    p_sa = rng.dirichlet(np.full(S * A, 5.0)).reshape(S, A)
+    return pi, M, p_sa, np.log(M) - np.log(np.einsum("sa,sax->x", p_sa, M))
+
+
 def write_run(out: Path, layout: str = "maze", td: bool = False, seed: int = 0, held_out: tuple = ()) -> Path:
     env = gridworlds.make(layout)
     P, S, A = env.P, env.n_states, env.n_actions
     rng = np.random.default_rng(seed)
-    pi = np.full((S, A), 1.0 / A)
-    M = exact.discounted_occupancy(P, pi, GAMMA)
-    p_sa = rng.dirichlet(np.full(S * A, 5.0)).reshape(S, A)
-    log_R = np.log(M) - np.log(np.einsum("sa,sax->x", p_sa, M))
+    pi, M, p_sa, log_R = _uniform_policy_ratio(env, rng)
     tables = {"P": P, "pi": pi, "gamma": np.float64(GAMMA), "p_sa": p_sa, "M": M, "cells": env.cells}
     if td:
         target = np.eye(A)[exact.optimal_goal_policy(P, GAMMA)]  # (S, G, A), greedy target
@@ -103,12 +110,9 @@ def write_sampled_run(out: Path, goals: tuple[int, ...], layout: str = "maze", s
     """A run on sampled goals as ``crl_compare.large_map`` writes it (``(S, A, K)`` columns, a sparse ``P``), on a map
     small enough for the dense truth; returns the page and the dense tables (every goal) it was cut from."""
     env = gridworlds.make(layout, slip=0.1)
-    P, S, A = env.P, env.n_states, env.n_actions
+    P = env.P
     rng = np.random.default_rng(seed)
-    pi = np.full((S, A), 1.0 / A)
-    M = exact.discounted_occupancy(P, pi, GAMMA)
-    p_sa = rng.dirichlet(np.full(S * A, 5.0)).reshape(S, A)
-    log_R = np.log(M) - np.log(np.einsum("sa,sax->x", p_sa, M))
+    *_, log_R = _uniform_policy_ratio(env, rng)
     dense = {"P": P, "log_ratio": log_R, "logits": log_R + rng.normal(0, 0.4, P.shape)}
     cols = np.asarray(goals, dtype=np.int64)
     rows = env.P_sparse
