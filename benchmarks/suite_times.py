@@ -1,5 +1,7 @@
-"""How long people wait for the test suites: the README's test command, the graded suite, ``crl-grade`` on one
-submission and (with ``--meta``) the grader's meta-tests, each from a fresh process, with the sandbox's fork server
+"""How long people wait for the test suites: the README's test command (the default ``-m``, which leaves the slow
+package tests out) and every package test (``-m 'not meta'``, what CI runs; also with the two BLAS threads per
+worker of before), one process, the graded suite, ``crl-grade`` on one submission, a student release's own
+``pytest`` and (with ``--meta``) the grader's meta-tests, each from a fresh process, with the sandbox's fork server
 on and off (``CRL_GRADER_FORK_SERVER``).
 
     python benchmarks/suite_times.py [--repeats 2] [--meta] [--fork-server-only]
@@ -28,50 +30,47 @@ ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "benchmarks" / "results" / "suite_times.json"
 
 
-def commands(scratch: str, meta: bool) -> dict[str, list[str]]:
+def student_release(scratch: str) -> Path:
+    """A student release (``crl-release``) whose ``assignment/`` holds the reference solutions: what a student who
+    has finished waits for when running the release's default ``pytest``."""
+    out = Path(scratch) / "release"
+    subprocess.run([str(Path(sys.executable).with_name("crl-release")), "--out", str(out)], check=True,
+                   capture_output=True)  # fmt: skip
+    student = out / "student"
+    for source in (ROOT / "solutions").glob("*.py"):
+        if source.name != "__init__.py":
+            (student / "assignment" / source.name).write_bytes(source.read_bytes())
+    return student
+
+
+def commands(scratch: str, meta: bool) -> dict[str, tuple[list[str], Path, dict[str, str]]]:
+    """name -> (command, folder, extra environment)."""
     py = sys.executable
+    pytest = [py, "-m", "pytest", "-q", "-p", "no:cacheprovider"]
+    two_blas_threads = {name: "2" for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
     out = {
-        "pytest --impl=solutions -n 2 (README)": [
-            py,
-            "-m",
-            "pytest",
-            "--impl=solutions",
-            "-n",
-            "2",
-            "-q",
-            "-p",
-            "no:cacheprovider",
-        ],  # fmt: skip
-        "pytest --impl=solutions (one process)": [
-            py,
-            "-m",
-            "pytest",
-            "--impl=solutions",
-            "-q",
-            "-p",
-            "no:cacheprovider",
-        ],  # fmt: skip
-        "graded suite (pytest tests/questions)": [
-            py,
-            "-m",
-            "pytest",
-            "tests/questions",
-            "--impl=solutions",
-            "-q",
-            "-p",
-            "no:cacheprovider",
-        ],  # fmt: skip
-        "crl-grade solutions (one submission)": [
-            str(Path(py).with_name("crl-grade")),
-            "solutions",
-            "--json",
-            os.path.join(scratch, "one.json"),
-        ],  # fmt: skip
+        "pytest --impl=solutions -n 2 (README, default -m)": ([*pytest, "--impl=solutions", "-n", "2"], ROOT, {}),
+        "pytest --impl=solutions -n 2 -m 'not meta' (every package test, CI)": (
+            [*pytest, "--impl=solutions", "-n", "2", "-m", "not meta"],
+            ROOT,
+            {},
+        ),
+        "the same with 2 BLAS threads per worker (before tests/conftest.py pinned them)": (
+            [*pytest, "--impl=solutions", "-n", "2", "-m", "not meta"],
+            ROOT,
+            two_blas_threads,
+        ),
+        "pytest --impl=solutions (one process, default -m)": ([*pytest, "--impl=solutions"], ROOT, {}),
+        "graded suite (pytest tests/questions)": ([*pytest, "tests/questions", "--impl=solutions"], ROOT, {}),
+        "crl-grade solutions (one submission)": (
+            [str(Path(py).with_name("crl-grade")), "solutions", "--json", os.path.join(scratch, "one.json")],
+            ROOT,
+            {},
+        ),
+        "student release: pytest (its default, every question solved)": (pytest, student_release(scratch), {}),
     }
     if meta:
-        out["meta-tests (pytest -m meta)"] = [
-            py, "-m", "pytest", "--impl=solutions", "-m", "meta", "-q", "-p", "no:cacheprovider",
-        ]  # fmt: skip
+        out["meta-tests (pytest -m meta)"] = ([*pytest, "--impl=solutions", "-m", "meta"], ROOT, {})
     return out
 
 
@@ -96,11 +95,12 @@ def machine() -> dict:
     }
 
 
-def timed(cmd: list[str], fork_server: bool) -> dict:
+def timed(cmd: list[str], folder: Path, extra_env: dict[str, str], fork_server: bool) -> dict:
     env = dict(os.environ, CRL_GRADER_FORK_SERVER="1" if fork_server else "0", PYTHONDONTWRITEBYTECODE="1")
+    env.update(extra_env)
     load_before = os.getloadavg()[0]
     start = time.perf_counter()
-    done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, env=env)
+    done = subprocess.run(cmd, cwd=folder, capture_output=True, text=True, env=env)
     wall = time.perf_counter() - start
     if done.returncode != 0:
         raise SystemExit(f"{' '.join(cmd)} failed ({done.returncode}):\n{done.stdout[-3000:]}{done.stderr[-2000:]}")
@@ -120,21 +120,24 @@ def main() -> None:
     args = parser.parse_args()
     scratch = tempfile.mkdtemp(prefix="suite-times-")
     runs: dict[str, dict[str, list[dict]]] = {}
+    planned = commands(scratch, args.meta)
     for _ in range(args.repeats):
-        for name, cmd in commands(scratch, args.meta).items():
+        for name, (cmd, folder, extra_env) in planned.items():
             # exec'd meta-tests: 16 min, measured once (benchmarks/results/meta_gradings_b916236.json)
             modes = (True,) if name.startswith("meta") or args.fork_server_only else (False, True)
             for fork_server in modes:
                 key = "fork server" if fork_server else "exec"
-                row = timed(cmd, fork_server)
+                row = timed(cmd, folder, extra_env, fork_server)
                 runs.setdefault(name, {}).setdefault(key, []).append(row)
-                print(f"{name:42s} {key:12s} {row['wall_seconds']:7.1f} s (load {row['load_average_before']})")
+                print(f"{name:70s} {key:12s} {row['wall_seconds']:7.1f} s (load {row['load_average_before']})")
     summary = {
         name: {key: [min(r["wall_seconds"] for r in rows), max(r["wall_seconds"] for r in rows)]
                for key, rows in by.items()}
         for name, by in runs.items()
     }  # fmt: skip
-    report = {"machine": machine(), "when": time.strftime("%Y-%m-%d %H:%M %Z"), "runs": runs,
+    commit = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,
+                            text=True).stdout.strip()  # fmt: skip
+    report = {"machine": machine(), "when": time.strftime("%Y-%m-%d %H:%M %Z"), "commit": commit, "runs": runs,
               "wall_range_seconds": summary}  # fmt: skip
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(report, indent=1) + "\n")

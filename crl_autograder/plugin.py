@@ -118,6 +118,8 @@ def marker_lines() -> tuple[str, ...]:
         f"question(q): the question a graded test belongs to (an id of crl_autograder.registry: {ids})",
         "hidden: a hidden graded test, left out of the student release",
         "trains: a graded test that trains a critic (seconds, not milliseconds): runs after every quick check",
+        "slow: a package test that drives a browser, runs a whole command or trains (not graded): the default run "
+        "leaves it out, -m 'not meta' runs it",
         "meta: a test of the grader itself (not graded; deselect with -m 'not meta')",
     )
 

@@ -5,9 +5,25 @@
 
 from __future__ import annotations
 
+import os
+
 import pytest
 
 pytest_plugins = ["crl_autograder.plugin"]
+
+#: The thread pools of numpy's OpenBLAS, MKL and torch (OpenMP), sized by these variables when a process loads them.
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_xdist_setupnodes(config: pytest.Config, specs: list) -> None:
+    """Under ``-n N`` each worker gets ``cores // N`` BLAS and torch threads (unless the caller set them), through
+    the environment the workers inherit: ``N`` workers that each start a pool as large as the machine oversubscribe
+    it, and the many small solves of the exact truth then wait on each other's spinning threads (the measured effect:
+    ``tests/GRADER_NOTES.md``, Timings)."""
+    threads = str(max(1, (os.cpu_count() or 1) // max(1, len(specs))))
+    for name in THREAD_VARIABLES:
+        os.environ.setdefault(name, threads)
 
 
 @pytest.hookimpl(trylast=True)
@@ -25,3 +41,12 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
         defs = info.name2fixturedefs.values() if info is not None else ()
         if any(d[-1].scope == "module" for d in defs):
             item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::", 1)[0]))
+
+
+def pytest_terminal_summary(terminalreporter, exitstatus: int, config: pytest.Config) -> None:
+    """Says, after a run that left the slow tests out (the default ``-m``), how to run them."""
+    if "not slow" in config.option.markexpr:  # (under -n the controller is not told what its workers deselected)
+        terminalreporter.write_line(
+            f"-m {config.option.markexpr!r} left out the slow package tests (a browser, whole commands, trainings) "
+            "and the meta-tests: -m 'not meta' runs every package test, -m meta the meta-tests"
+        )

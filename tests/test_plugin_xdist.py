@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 
 pytest.importorskip("xdist")
+pytestmark = pytest.mark.slow  # each test runs pytest itself, in up to three processes
 
 ROOT = Path(__file__).resolve().parents[1]
 #: Q2's and Q6's visible tests (their hidden blocks left out, to stay fast)

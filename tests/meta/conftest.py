@@ -10,12 +10,14 @@ from pathlib import Path
 import pytest
 
 HERE = Path(__file__).resolve().parent
+#: The ``-m`` expressions that leave every meta-test out: the default run's (pyproject's addopts) and the full run's.
+WITHOUT_META = ("not meta and not slow", "not meta")
 
 
 def pytest_ignore_collect(collection_path: Path, config: pytest.Config) -> bool | None:
-    """The default run's ``-m 'not meta'`` (pyproject's addopts) deselects every test here, so it does not import
-    these modules (the catalogue of mutants, the harness) at all; any other ``-m`` collects them."""
-    if config.option.markexpr == "not meta" and collection_path.parent == HERE:
+    """A run whose ``-m`` leaves the meta-tests out (``WITHOUT_META``) does not import these modules (the catalogue
+    of mutants, the harness) at all; any other ``-m`` collects them."""
+    if config.option.markexpr in WITHOUT_META and collection_path.parent == HERE:
         return True
     return None
 
@@ -23,8 +25,8 @@ def pytest_ignore_collect(collection_path: Path, config: pytest.Config) -> bool 
 def pytest_report_collectionfinish(config: pytest.Config) -> str | None:
     """Says why ``pytest tests/meta`` (without ``-m meta``) runs nothing."""
     named = [Path(arg.split("::", 1)[0]).resolve() for arg in config.args]
-    if config.option.markexpr == "not meta" and any(p == HERE or HERE in p.parents for p in named):
-        return "tests/meta/ holds the meta-tests, which the default -m 'not meta' leaves out: run pytest -m meta"
+    if config.option.markexpr in WITHOUT_META and any(p == HERE or HERE in p.parents for p in named):
+        return f"tests/meta/ holds the meta-tests, which -m {config.option.markexpr!r} leaves out: run pytest -m meta"
     return None
 
 

@@ -71,6 +71,7 @@ def _in_process():
     return module
 
 
+@pytest.mark.slow  # runs make_figures.py as a command
 def test_fast_figures_are_written_and_deterministic(tmp_path: Path) -> None:
     """The command writes its PNGs; the same figure drawn again, in this other process, is the same file."""
     first = _run("--out", str(tmp_path / "a"), "--only", *FAST)

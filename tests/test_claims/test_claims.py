@@ -158,6 +158,7 @@ def test_infonce_cannot_see_a_per_pair_constant_and_the_penalty_pins_it(slippery
     assert float(torch.sqrt((pinned**2).mean())) < 0.5
 
 
+@pytest.mark.slow  # trains two critics
 def test_infonce_without_the_penalty_drifts_from_log_ratio(slippery_rooms):
     """Claim: trained with InfoNCE alone the critic's per-pair constant is free, so its logits are far from
     ``log R`` as a classifier; the penalty (0.1) brings the excess loss and the error down. Fast preset, ~5 s each;

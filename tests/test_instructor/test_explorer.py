@@ -300,6 +300,7 @@ def save_screenshot(driver, tmp_path: Path, name: str) -> Path:
     return path
 
 
+@pytest.mark.slow  # drives headless Chromium
 def test_loads_without_errors_or_network_and_fits_the_projector(browser, mc_run, tmp_path):
     out, _ = mc_run
     seconds = open_page(browser, out / "explorer.html")
@@ -316,6 +317,7 @@ def test_loads_without_errors_or_network_and_fits_the_projector(browser, mc_run,
     assert shot.stat().st_size > 20_000  # a drawn page, not a blank one
 
 
+@pytest.mark.slow  # drives headless Chromium
 def test_opens_with_the_network_off(browser, mc_run):
     out, _ = mc_run
     offline = {"offline": True, "latency": 0, "downloadThroughput": -1, "uploadThroughput": -1}
@@ -329,6 +331,7 @@ def test_opens_with_the_network_off(browser, mc_run):
         browser.execute_cdp_cmd("Network.emulateNetworkConditions", {**offline, "offline": False})
 
 
+@pytest.mark.slow  # drives headless Chromium
 def test_clicked_cell_and_action_show_the_tables_values(browser, mc_run):
     out, tables = mc_run
     S = tables["P"].shape[0]
@@ -371,6 +374,7 @@ def check_goal_views(driver, tables, g: int, learned_key: str, exact_key: str) -
     assert driver.find_element("id", "policy-heading").get_attribute("data-disagree") == str(differ.sum())
 
 
+@pytest.mark.slow  # drives headless Chromium
 def test_chosen_goal_shows_the_greedy_policies(browser, mc_run, tmp_path):
     out, tables = mc_run
     open_page(browser, out / "explorer.html")
@@ -381,6 +385,7 @@ def test_chosen_goal_shows_the_greedy_policies(browser, mc_run, tmp_path):
     assert console_errors(browser) == []
 
 
+@pytest.mark.slow  # drives headless Chromium
 def test_keyboard_moves_the_selection(browser, mc_run):
     from selenium.webdriver.common.action_chains import ActionChains
     from selenium.webdriver.common.keys import Keys
@@ -404,6 +409,7 @@ def test_keyboard_moves_the_selection(browser, mc_run):
     np.testing.assert_allclose(learned, tables["logits"][state["s"], 1], atol=6e-5)
 
 
+@pytest.mark.slow  # drives headless Chromium
 def test_scatter_hover_and_click_name_the_triple(browser, mc_run):
     from selenium.webdriver.common.action_chains import ActionChains
 
@@ -424,6 +430,7 @@ def test_scatter_hover_and_click_name_the_triple(browser, mc_run):
     assert (state["s"], state["a"], state["g"]) == (s, a, g)
 
 
+@pytest.mark.slow  # drives headless Chromium
 def test_td_run_shows_the_target_policy_views(browser, td_run, tmp_path):
     out, tables = td_run
     S = tables["P"].shape[0]
@@ -447,6 +454,7 @@ def test_td_run_shows_the_target_policy_views(browser, td_run, tmp_path):
     assert console_errors(browser) == []
 
 
+@pytest.mark.slow  # drives headless Chromium
 def test_four_rooms_run_loads_fast(browser, tmp_path):
     if not (FOUR_ROOMS_RUN / "tables.npz").is_file():
         pytest.skip(f"no four_rooms run at {FOUR_ROOMS_RUN}")
@@ -476,6 +484,7 @@ def test_four_rooms_run_loads_fast(browser, tmp_path):
     assert console_errors(browser) == []
 
 
+@pytest.mark.slow  # drives headless Chromium
 def test_held_out_goals_are_marked(browser, tmp_path):
     held_out = (3, 17, 41)
     page = write_run(tmp_path / "held_out", held_out=held_out, seed=2)
@@ -497,6 +506,7 @@ def test_held_out_goals_are_marked(browser, tmp_path):
     save_screenshot(browser, tmp_path, "explorer_synthetic_held_out.png")
 
 
+@pytest.mark.slow  # drives headless Chromium
 def test_a_run_on_sampled_goals_shows_those_goals_only(browser, tmp_path):
     """Only the sampled goals are coloured and can be chosen; their values, arrows and reach probabilities are those
     of the dense truth's columns (the map is small enough to have one)."""
