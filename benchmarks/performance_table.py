@@ -1,0 +1,198 @@
+"""Issue 21's table, every row measured in one session on one machine: the training step against the fastest bare
+PyTorch loop, the default ``crl-compare`` run old against new (with its metrics, three seeds), the TD run, the suite
+times and the exact truth at 10^4 states.
+
+    python benchmarks/performance_table.py              # about 30 minutes on two cores; nothing else may run
+    python benchmarks/performance_table.py --table-only # rewrite the table from the files below
+
+It runs, one after another (never two at once), the benchmarks that own each measurement, each writing its own file
+as it always does:
+
+==========================================  ==========================================================
+``training_step.py --rounds 7 --steps 20``  ``results/performance/training_step.json``
+``main_job.py compare --seeds 0 1 2``        ``results/main_job.json``, key ``compare_table``
+``td_main_job.py --rounds 2``                ``results/td_main_job.json``, its last session
+``suite_times.py --meta --fork-server-only`` ``results/performance/suite_times.json``
+``exact_scale.py --slips 0.1 --repeats 2``   ``results/performance/exact_scale.json``
+==========================================  ==========================================================
+
+then writes ``results/performance/README.md`` (the table, with each row's target) and ``machine.json`` (the machine:
+CPU, cores, memory, kernel, Python, torch, the load average before and after, and the CPU time the hypervisor took
+from this machine, ``steal``, from ``/proc/stat``). On a machine that is not quiet the seconds are upper bounds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+from statistics import median
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "benchmarks" / "results"
+OUT = RESULTS / "performance"
+PY = sys.executable
+MAIN_JOB_KEY = "compare_table"
+STEPS = [
+    ("training_step", [PY, "benchmarks/training_step.py", "--rounds", "7", "--steps", "20",
+                       "--out", str(OUT / "training_step.json")]),
+    ("main_job", [PY, "benchmarks/main_job.py", "compare", "--seeds", "0", "1", "2", "--key", MAIN_JOB_KEY]),
+    ("td_main_job", [PY, "benchmarks/td_main_job.py", "--rounds", "2"]),
+    ("suite_times", [PY, "benchmarks/suite_times.py", "--meta", "--fork-server-only", "--repeats", "2",
+                     "--out", str(OUT / "suite_times.json")]),
+    ("exact_scale", [PY, "benchmarks/exact_scale.py", "--slips", "0.1", "--repeats", "2",
+                     "--out", str(OUT / "exact_scale.json")]),
+]  # fmt: skip
+
+
+def cpu_ticks() -> dict[str, int]:
+    """The machine's CPU time so far, in clock ticks: ``busy`` (user, nice, system, irq, softirq), ``idle``
+    (idle, iowait) and ``steal`` (time the hypervisor ran something else while this machine wanted to run)."""
+    fields = Path("/proc/stat").read_text().splitlines()[0].split()[1:]
+    user, nice, system, idle, iowait, irq, softirq, steal = (int(x) for x in fields[:8])
+    return {"busy": user + nice + system + irq + softirq, "idle": idle + iowait, "steal": steal}
+
+
+def machine() -> dict:
+    import torch
+
+    with open("/proc/meminfo") as f:
+        mem_kb = int(f.readline().split()[1])
+    model = next(
+        (line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
+         if line.startswith("model name")), "",
+    )  # fmt: skip
+    return {
+        "cpu": model,
+        "cores": os.cpu_count(),
+        "memory_gib": round(mem_kb / 2**20, 1),
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "torch": torch.__version__,
+        "gpu": "none",
+    }
+
+
+def run_all() -> None:
+    OUT.mkdir(parents=True, exist_ok=True)
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True)
+    dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT, capture_output=True,
+                           text=True).stdout.strip()  # fmt: skip
+    record = {
+        "commit": commit.stdout.strip() + (" (with uncommitted changes)" if dirty else ""),
+        "started": time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()),
+        "machine": machine(),
+        "steps": [],
+    }
+    for name, cmd in STEPS:
+        before, load_before, start = cpu_ticks(), os.getloadavg(), time.perf_counter()
+        print(f"== {name}: {' '.join(cmd[1:])}", flush=True)
+        subprocess.run(cmd, cwd=ROOT, check=True)
+        after = cpu_ticks()
+        total = sum(after.values()) - sum(before.values())
+        record["steps"].append({
+            "name": name, "command": " ".join(["python", *cmd[1:]]), "seconds": round(time.perf_counter() - start, 1),
+            "load_average_before": [round(x, 2) for x in load_before],
+            "load_average_after": [round(x, 2) for x in os.getloadavg()],
+            "steal_share": round((after["steal"] - before["steal"]) / max(total, 1), 3),
+            "idle_share": round((after["idle"] - before["idle"]) / max(total, 1), 3),
+        })  # fmt: skip
+    record["finished"] = time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime())
+    (OUT / "machine.json").write_text(json.dumps(record, indent=1) + "\n")
+
+
+def _range(values: list[float], unit: str = " s", digits: int = 1) -> str:
+    lo, hi = f"{min(values):.{digits}f}", f"{max(values):.{digits}f}"
+    return f"{lo}{unit}" if lo == hi else f"{lo}-{hi}{unit}"
+
+
+def table() -> str:
+    record = json.loads((OUT / "machine.json").read_text())
+    m = record["machine"]
+    step = json.loads((OUT / "training_step.json").read_text())
+    main = json.loads((RESULTS / "main_job.json").read_text())[MAIN_JOB_KEY]
+    td = json.loads((RESULTS / "td_main_job.json").read_text())["threads_1"][-1]
+    suites = json.loads((OUT / "suite_times.json").read_text())["wall_range_seconds"]
+    exact = json.loads((OUT / "exact_scale.json").read_text())["results_by_slip"]["0.1"]
+    steal = max(s["steal_share"] for s in record["steps"])
+    lines = [
+        "# Issue 21's table: one session, one machine",
+        "",
+        f"Written by `python benchmarks/performance_table.py` at commit {record['commit']}, "
+        f"{record['started']} to {record['finished'][11:]}, on a {m['cores']}-core {m['cpu']} with "
+        f"{m['memory_gib']} GiB and no GPU ({m['platform']}, Python {m['python']}, torch {m['torch']}), nothing "
+        f"else running; the hypervisor took up to {100 * steal:.0f}% of the CPU time during a step (`machine.json`: "
+        "load averages and steal per step). Ranges are over the repeats; every run is a fresh process.",
+        "",
+        "| what | target | measured |",
+        "| --- | --- | --- |",
+    ]
+    for row in step["rows"]:
+        ratio = row["project_over_bare"]["wall"]
+        lines.append(
+            f"| training step, `{row['setting']}` (batch {row['config']['batch_size']}): the project's against the "
+            f"fastest bare PyTorch loop | <= 1.2x | {ratio['median']:.2f}x (median of {row['rounds']}; "
+            f"{ratio['min']:.2f}-{ratio['max']:.2f}x), {row['project_ms_per_step']['wall']['median']:.1f} against "
+            f"{row['bare_ms_per_step']['wall']['median']:.1f} ms |"
+        )
+    old, new = main["summary"]["old"], main["summary"]["new"]
+    ratios = main["new_over_old"]["cpu_seconds"]
+    lines.append(
+        f"| default `crl-compare` run, {main['old_commit']} against now (seeds 0, 1, 2, alternating) | <= 0.5x | "
+        f"{_range(old['wall_seconds']['all'])} against {_range(new['wall_seconds']['all'])} wall, "
+        f"{min(ratios):.2f}-{max(ratios):.2f}x CPU |"
+    )
+    for label, key, target, fmt in (
+        ("Pearson", "pearson", ">= 0.97", "{:.4f}"),
+        ("excess loss", "excess_loss", "<= 3%", "{:.2%}"),
+        ("greedy reach", "reach_rate_learned", ">= 92% (goal 97%)", "{:.2%}"),
+    ):
+        values = " / ".join(fmt.format(v) for v in new[key]["all"])
+        was = " / ".join(fmt.format(v) for v in old[key]["all"])
+        lines.append(
+            f"| its {label}, seeds 0 / 1 / 2 (median) | {target}, seed 0 and median | {values} "
+            f"({fmt.format(median(new[key]['all']))}); before: {was} |"
+        )
+    td_new, td_old = td["runs"]["new"], td["runs"]["old"]
+    lines.append(
+        f"| `crl-compare --method td` (whole command) | <= 30 s | {_range([r['wall_seconds'] for r in td_new])} "
+        f"(before, {td['old_commit']}: {_range([r['wall_seconds'] for r in td_old])}); Pearson "
+        f"{td_new[0]['pearson']:.4f}, tables identical to before: {td['tables_identical']} |"
+    )
+    targets = {"pytest --impl=solutions -n 2 (README": "<= 30 s", "crl-grade": "<= 20 s", "meta": "<= 4 min",
+               "student release": "<= 30 s"}  # fmt: skip
+    for name, by in suites.items():
+        target = next((t for k, t in targets.items() if name.startswith(k)), "-")
+        lines.append(f"| `{name}` | {target} | {_range(by['fork server'])} |")
+    for key, label in (
+        ("goal_occupancy", "goal columns of `M`"), ("marginal", "marginal `m`"), ("optimal", "`Q*` and optimal values"),
+        ("goal_q", "`Q` of the optimal policy"), ("reach", "reach probabilities (horizon 1000)"),
+        ("all", "the four above in one process"),
+    ):  # fmt: skip
+        e = exact[key]
+        target = "<= 10 s, <= 1 GiB" if key == "all" else "-"
+        lines.append(
+            f"| `large_maze` (10^4 states), 100 goals: {label} | {target} | {_range(e['wall_s'], digits=2)}, "
+            f"{e['peak_rss_mib']:.0f} MiB peak |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--table-only", action="store_true", help="rewrite README.md from the files already written")
+    args = parser.parse_args()
+    if not args.table_only:
+        run_all()
+    text = table()
+    (OUT / "README.md").write_text(text)
+    print(text)
+
+
+if __name__ == "__main__":
+    main()
