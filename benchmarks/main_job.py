@@ -29,6 +29,7 @@ import argparse
 import io
 import json
 import os
+import statistics
 import subprocess
 import sys
 import tarfile
@@ -137,8 +138,9 @@ def machine() -> dict:
     return {
         "nproc": os.cpu_count(),
         "cpu_model": model,
-        "note": "the 2-core machine of 17 Dec 2026 shared with other agents' jobs (see each run's load average): "
-        "wall seconds are upper bounds; compare old and new runs that alternate, and their CPU seconds",
+        "written": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+        "note": "the machine of the last save; each run records its load average: where others' jobs shared the "
+        "cores, wall seconds are upper bounds; compare old and new runs that alternate, and their CPU seconds",
     }
 
 
@@ -171,7 +173,29 @@ def pareto(data: dict) -> dict:
     if within:
         seconds, reach, label, _ = max(within, key=lambda p: p[1])
         top = {"cpu_seconds": seconds, "reach": reach, "setting": label}
-    return {"front": front, "best_within_120_cpu_seconds": top, "n_runs": len(points)}
+    return {"front": front, "best_within_120_cpu_seconds": top, "n_runs": len(points),
+            "front_of_seed_medians_2026_12_25": seed_median_front(data)}  # fmt: skip
+
+
+def seed_median_front(data: dict) -> list[dict]:
+    """The quiet 25 Dec runs (keys ``compare_table`` and ``robust_search``, seeds 0-2 of each setting): per setting
+    the median over seeds of CPU seconds and of reach, and the Pareto front of those medians. (The 17 Dec CPU seconds
+    above came from a machine shared with other jobs, about twice today's for the same run: not comparable.)"""
+    by_setting: dict[str, list[dict]] = {}
+    for r in data.get("compare_table", {}).get("runs", {}).get("new", []) + data.get("robust_search", []):
+        by_setting.setdefault(r["label"], []).append(r)
+    medians = sorted(
+        (statistics.median(r["cpu_seconds"] for r in rs), statistics.median(r["reach_rate_learned"] for r in rs), label,
+         sorted(r["reach_rate_learned"] for r in rs))
+        for label, rs in by_setting.items()
+    )  # fmt: skip
+    front, best = [], -1.0
+    for seconds, reach, label, every in medians:
+        if reach > best:
+            front.append({"cpu_seconds": round(seconds, 1), "median_reach": reach, "reach_by_seed_sorted": every,
+                          "setting": label})  # fmt: skip
+            best = reach
+    return front
 
 
 def parse_changes(text: str) -> dict:
