@@ -129,8 +129,8 @@ def table() -> str:
         f"else running; the hypervisor took up to {100 * steal:.0f}% of the CPU time during a step (`machine.json`: "
         "load averages and steal per step). Ranges are over the repeats; every run is a fresh process.",
         "",
-        "| what | target | measured |",
-        "| --- | --- | --- |",
+        "| what | target | measured | met |",
+        "| --- | --- | --- | :-: |",
     ]
     for row in step["rows"]:
         ratio = row["project_over_bare"]["wall"]
@@ -138,37 +138,39 @@ def table() -> str:
             f"| training step, `{row['setting']}` (batch {row['config']['batch_size']}): the project's against the "
             f"fastest bare PyTorch loop | <= 1.2x | {ratio['median']:.2f}x (median of {row['rounds']}; "
             f"{ratio['min']:.2f}-{ratio['max']:.2f}x), {row['project_ms_per_step']['wall']['median']:.1f} against "
-            f"{row['bare_ms_per_step']['wall']['median']:.1f} ms |"
+            f"{row['bare_ms_per_step']['wall']['median']:.1f} ms | {_met(ratio['median'] <= 1.2)} |"
         )
     old, new = main["summary"]["old"], main["summary"]["new"]
     ratios = main["new_over_old"]["cpu_seconds"]
     lines.append(
         f"| default `crl-compare` run, {main['old_commit']} against now (seeds 0, 1, 2, alternating) | <= 0.5x | "
         f"{_range(old['wall_seconds']['all'])} against {_range(new['wall_seconds']['all'])} wall, "
-        f"{min(ratios):.2f}-{max(ratios):.2f}x CPU |"
+        f"{min(ratios):.2f}-{max(ratios):.2f}x CPU | {_met(max(ratios) <= 0.5)} |"
     )
-    for label, key, target, fmt in (
-        ("Pearson", "pearson", ">= 0.97", "{:.4f}"),
-        ("excess loss", "excess_loss", "<= 3%", "{:.2%}"),
-        ("greedy reach", "reach_rate_learned", ">= 92% (goal 97%)", "{:.2%}"),
+    for label, key, target, fmt, ok in (
+        ("Pearson", "pearson", ">= 0.97", "{:.4f}", lambda v: v >= 0.97),
+        ("excess loss", "excess_loss", "<= 3%", "{:.2%}", lambda v: v <= 0.03),
+        ("greedy reach", "reach_rate_learned", ">= 92% (goal 97%)", "{:.2%}", lambda v: v >= 0.92),
     ):
         values = " / ".join(fmt.format(v) for v in new[key]["all"])
+        met = ok(new[key]["all"][0]) and ok(median(new[key]["all"]))
         was = " / ".join(fmt.format(v) for v in old[key]["all"])
         lines.append(
             f"| its {label}, seeds 0 / 1 / 2 (median) | {target}, seed 0 and median | {values} "
-            f"({fmt.format(median(new[key]['all']))}); before: {was} |"
+            f"({fmt.format(median(new[key]['all']))}); before: {was} | {_met(met)} |"
         )
     td_new, td_old = td["runs"]["new"], td["runs"]["old"]
     lines.append(
         f"| `crl-compare --method td` (whole command) | <= 30 s | {_range([r['wall_seconds'] for r in td_new])} "
         f"(before, {td['old_commit']}: {_range([r['wall_seconds'] for r in td_old])}); Pearson "
-        f"{td_new[0]['pearson']:.4f}, tables identical to before: {td['tables_identical']} |"
+        f"{td_new[0]['pearson']:.4f}, tables identical to before: {td['tables_identical']} | "
+        f"{_met(max(r['wall_seconds'] for r in td_new) <= 30)} |"
     )
-    targets = {"pytest --impl=solutions -n 2 (README": "<= 30 s", "crl-grade": "<= 20 s", "meta": "<= 4 min",
-               "student release": "<= 30 s"}  # fmt: skip
+    targets = {"pytest --impl=solutions -n 2 (README": 30, "crl-grade": 20, "meta": 240, "student release": 30}
     for name, by in suites.items():
-        target = next((t for k, t in targets.items() if name.startswith(k)), "-")
-        lines.append(f"| `{name}` | {target} | {_range(by['fork server'])} |")
+        limit = next((t for k, t in targets.items() if name.startswith(k)), None)
+        target, met = ("-", "-") if limit is None else (f"<= {limit} s", _met(max(by["fork server"]) <= limit))
+        lines.append(f"| `{name}` | {target} | {_range(by['fork server'])} | {met} |")
     for key, label in (
         ("goal_occupancy", "goal columns of `M`"), ("marginal", "marginal `m`"), ("optimal", "`Q*` and optimal values"),
         ("goal_q", "`Q` of the optimal policy"), ("reach", "reach probabilities (horizon 1000)"),
@@ -176,11 +178,32 @@ def table() -> str:
     ):  # fmt: skip
         e = exact[key]
         target = "<= 10 s, <= 1 GiB" if key == "all" else "-"
+        met = _met(max(e["wall_s"]) <= 10 and e["peak_rss_mib"] <= 1024) if key == "all" else "-"
         lines.append(
             f"| `large_maze` (10^4 states), 100 goals: {label} | {target} | {_range(e['wall_s'], digits=2)}, "
-            f"{e['peak_rss_mib']:.0f} MiB peak |"
+            f"{e['peak_rss_mib']:.0f} MiB peak | {met} |"
         )
+    limit = RESULTS / "reach_limit.json"
+    if limit.exists():
+        rows = json.loads(limit.read_text())["rows"]
+
+        def per_seed(get) -> str:
+            return " / ".join(f"{100 * get(r):.1f}" for r in rows)
+
+        lines += [
+            "",
+            "Greedy reach against its 97% goal (`benchmarks/reach_limit.py`, `../reach_limit.json`, seeds "
+            f"{', '.join(str(r['seed']) for r in rows)}): the critic {per_seed(lambda r: r['reach_learned'])}%; a "
+            f"table of counts of the same data {per_seed(lambda r: r['reach_count_ratio']['1x'])}%, of 3x the data "
+            f"{per_seed(lambda r: r['reach_count_ratio']['3x'])}%. The critic's wrong decisions sit at the pairs "
+            f"the data seldom links: {per_seed(lambda r: r['wrong_decision_share_rare_pairs'])}% of those against "
+            f"{per_seed(lambda r: r['wrong_decision_share_other_pairs'])}% of the others.",
+        ]
     return "\n".join(lines) + "\n"
+
+
+def _met(ok: bool) -> str:
+    return "yes" if ok else "**no**"
 
 
 def main() -> None:
