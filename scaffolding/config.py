@@ -141,7 +141,7 @@ FAST_CONFIGS: dict[str, TrainingConfig] = {
 #: than 64 at the same steps, and the final rate of 5% lowers the end's noise. Measured (seeds 0, 1, 2; one thread):
 #: Pearson 0.979 / 0.950 / 0.971, excess loss 2.85% / 2.87% / 2.67%, greedy reach 94.0% / 84.3% / 92.1% (exact-ratio
 #: greedy 100%), 19.2-21.3 CPU seconds a run against 47.5-50.1 for the old setting (2000 steps of 1024 with repr_dim
-#: 64), alternating on the quiet 2-core machine of 25 Dec 2026 (benchmarks/results/performance/README.md).
+#: 64), alternating, on two cores with nothing else running, 25 Dec 2026 (benchmarks/results/performance/README.md).
 COMPARE = TrainingConfig(
     parametrisation="l2", n_steps=1600, batch_size=832, lr=4.5e-3, final_lr_fraction=0.05, repr_dim=32, hidden=256
 )
@@ -152,7 +152,7 @@ COMPARE = TrainingConfig(
 #: 0.976 and greedy reach 99.5%, but the logits sit 3.3 nats below the truth on average (far goals up to 4.3); at
 #: 12 000 steps Pearson 0.975, reach 100%, mean absolute error 0.11 (max 0.35), 13.0-13.6 s of training on one
 #: thread (benchmarks/results/td_default_runs.json, seeds 0-2, load 1.4-1.7; the whole crl-compare --method td
-#: command 16.6-17.5 s on the quiet 2-core machine of 25 Dec 2026, benchmarks/results/performance/README.md).
+#: command 16.6-17.5 s on two cores with nothing else running, 25 Dec 2026, benchmarks/results/performance/README.md).
 TD = TDConfig()
 
 

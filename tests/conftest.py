@@ -19,8 +19,7 @@ THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"
 def pytest_xdist_setupnodes(config: pytest.Config, specs: list) -> None:
     """Under ``-n N`` each worker gets ``cores // N`` BLAS and torch threads (unless the caller set them), through
     the environment the workers inherit: ``N`` workers that each start a pool as large as the machine oversubscribe
-    it, and the many small solves of the exact truth then wait on each other's spinning threads (the measured effect:
-    ``tests/GRADER_NOTES.md``, Timings)."""
+    it, and the many small solves of the exact truth then wait on each other's spinning threads."""
     threads = str(max(1, (os.cpu_count() or 1) // max(1, len(specs))))
     for name in THREAD_VARIABLES:
         os.environ.setdefault(name, threads)
