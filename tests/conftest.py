@@ -44,8 +44,10 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
 
 def pytest_terminal_summary(terminalreporter, exitstatus: int, config: pytest.Config) -> None:
     """Says, after a run that left the slow tests out (the default ``-m``), how to run them."""
-    if "not slow" in config.option.markexpr:  # (under -n the controller is not told what its workers deselected)
+    markexpr = config.option.markexpr
+    if "not slow" in markexpr:  # (under -n the controller is not told what its workers deselected)
+        meta = " and the meta-tests" if "not meta" in markexpr else ""
         terminalreporter.write_line(
-            f"-m {config.option.markexpr!r} left out the slow package tests (a browser, whole commands, trainings) "
-            "and the meta-tests: -m 'not meta' runs every package test, -m meta the meta-tests"
+            f"-m {markexpr!r} left out the slow package tests (a browser, whole commands, trainings){meta}: "
+            "-m 'not meta' runs every package test, -m meta the meta-tests"
         )
