@@ -163,11 +163,7 @@ def pareto(data: dict) -> dict:
     points = sorted(
         {(round(r["cpu_seconds"], 1), r["reach_rate_learned"], r["label"], r["seed"]) for r in runs if r["seed"] == 0}
     )
-    front, best = [], -1.0
-    for seconds, reach, label, _ in points:
-        if reach > best:
-            front.append({"cpu_seconds": seconds, "reach": reach, "setting": label})
-            best = reach
+    front = [{"cpu_seconds": seconds, "reach": reach, "setting": label} for seconds, reach, label, _ in _front(points)]
     within = [p for p in points if p[0] <= 120.0]
     top = None
     if within:
@@ -189,12 +185,18 @@ def seed_median_front(data: dict) -> list[dict]:
          sorted(r["reach_rate_learned"] for r in rs))
         for label, rs in by_setting.items()
     )  # fmt: skip
+    return [{"cpu_seconds": round(seconds, 1), "median_reach": reach, "reach_by_seed_sorted": every, "setting": label}
+            for seconds, reach, label, every in _front(medians)]  # fmt: skip
+
+
+def _front(points: list[tuple]) -> list[tuple]:
+    """The Pareto front of ``(seconds, reach, ...)`` tuples sorted by seconds: each point that reaches more than
+    every cheaper one."""
     front, best = [], -1.0
-    for seconds, reach, label, every in medians:
-        if reach > best:
-            front.append({"cpu_seconds": round(seconds, 1), "median_reach": reach, "reach_by_seed_sorted": every,
-                          "setting": label})  # fmt: skip
-            best = reach
+    for point in points:
+        if point[1] > best:
+            front.append(point)
+            best = point[1]
     return front
 
 

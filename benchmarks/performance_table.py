@@ -30,12 +30,13 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import subprocess
 import sys
 import time
 from pathlib import Path
 from statistics import median
+
+from suite_times import machine  # this folder is first on sys.path when run as a script
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"
@@ -67,26 +68,6 @@ def cpu_ticks() -> dict[str, int]:
     fields = Path("/proc/stat").read_text().splitlines()[0].split()[1:]
     user, nice, system, idle, iowait, irq, softirq, steal = (int(x) for x in fields[:8])
     return {"busy": user + nice + system + irq + softirq, "idle": idle + iowait, "steal": steal}
-
-
-def machine() -> dict:
-    import torch
-
-    with open("/proc/meminfo") as f:
-        mem_kb = int(f.readline().split()[1])
-    model = next(
-        (line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
-         if line.startswith("model name")), "",
-    )  # fmt: skip
-    return {
-        "cpu": model,
-        "cores": os.cpu_count(),
-        "memory_gib": round(mem_kb / 2**20, 1),
-        "platform": platform.platform(),
-        "python": platform.python_version(),
-        "torch": torch.__version__,
-        "gpu": "none",
-    }
 
 
 def run_all(only: list[str] | None = None) -> None:
